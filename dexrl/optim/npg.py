@@ -1,0 +1,197 @@
+"""Natural policy gradient step (paper eqs. 2-4, mjrl's ``npg_cg``).
+
+TorchRL has no natural-gradient optimizer, so this one is generic: it works on
+any list of parameters, any objective and any KL, and knows nothing about
+policies or tensordicts. One call to :meth:`NaturalGradient.step`:
+
+1. g = ∇θ objective (or a flat gradient you computed, e.g. DAPG's g_aug),
+2. Fisher-vector products F v = ∇²θ KL(π_old ‖ π_θ) · v + damping · v
+   (Hessian-vector products of the mean KL by double back-prop),
+3. x ≈ F⁻¹ g by conjugate gradient,
+4. θ ← θ + α x with α chosen so the step has a fixed KL size δ.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Iterable, Literal
+
+import torch
+from torch import Tensor
+
+__all__ = ["conjugate_gradient", "flat_grad", "NaturalGradient"]
+
+
+def conjugate_gradient(
+    Avp: Callable[[Tensor], Tensor],
+    b: Tensor,
+    iters: int = 10,
+    residual_tol: float = 1e-10,
+) -> Tensor:
+    """Solve A x = b for symmetric positive-definite A given only x ↦ A x.
+
+    Starts from x₀ = 0 and stops early once r·r < ``residual_tol`` (an
+    absolute tolerance, as in mjrl's ``cg_solve``), so b = 0 returns zeros
+    without calling ``Avp``. A is never formed: for a policy it would be
+    n_params² entries.
+    """
+    x = torch.zeros_like(b)
+    r = b.clone()  # residual b - A x, with x = 0
+    p = r.clone()  # search direction
+    rdotr = r @ r
+    for _ in range(iters):
+        if rdotr < residual_tol:
+            break
+        Ap = Avp(p)
+        alpha = rdotr / (p @ Ap)
+        x += alpha * p
+        r -= alpha * Ap
+        new_rdotr = r @ r
+        p = r + (new_rdotr / rdotr) * p
+        rdotr = new_rdotr
+    return x
+
+
+def flat_grad(
+    output: Tensor,
+    params: Iterable[Tensor],
+    retain_graph: bool | None = None,
+    create_graph: bool = False,
+) -> Tensor:
+    """∇ output w.r.t. ``params`` as one flat vector.
+
+    Parameters the output does not depend on get zeros (rather than ``None``)
+    so the vector always lines up with ``parameters_to_vector(params)``.
+    """
+    params = list(params)
+    grads = torch.autograd.grad(
+        output, params, retain_graph=retain_graph, create_graph=create_graph, allow_unused=True
+    )
+    return torch.cat(
+        [(torch.zeros_like(p) if g is None else g).reshape(-1) for g, p in zip(grads, params)]
+    )
+
+
+class NaturalGradient:
+    """Normalized natural-gradient ascent: θ ← θ + α F⁻¹g.
+
+    The step size δ is a KL budget, not a learning rate. With x = F⁻¹g, the
+    quadratic model of the KL after a step α x is ½ α² xᵀF x = ½ α² gᵀF⁻¹g.
+
+    - ``kl_target="paper"`` (default): set that model equal to δ,
+      ½ α² gᵀF⁻¹g = δ  ⇒  α = sqrt(2δ / gᵀF⁻¹g). δ is then the KL of the step
+      (the trust-region reading of δ, as in TRPO).
+    - ``kl_target="mjrl"``: α = sqrt(δ / gᵀF⁻¹g), what the released mjrl
+      code does (and eq. 4 of the paper literally prints); the predicted KL
+      is δ/2, i.e. the step is sqrt(2) times smaller.
+
+    Scale invariance: x is linear in g and α ∝ 1/sqrt(gᵀF⁻¹g), so replacing g
+    by c·g (c > 0) leaves α x unchanged; only the direction of g matters
+    (up to CG's absolute early-stop tolerance).
+
+    ``damping`` adds damping·v to every Fisher-vector product, keeping F
+    positive definite when the sample Fisher is (near) singular.
+    """
+
+    def __init__(
+        self,
+        params: Iterable[torch.nn.Parameter],
+        step_size: float,
+        damping: float = 1e-4,
+        cg_iters: int = 10,
+        kl_target: Literal["paper", "mjrl"] = "paper",
+        residual_tol: float = 1e-10,
+    ):
+        if kl_target not in ("paper", "mjrl"):
+            raise ValueError(f"kl_target must be 'paper' or 'mjrl', got {kl_target!r}")
+        if step_size <= 0:
+            raise ValueError(f"step_size must be > 0, got {step_size}")
+        self.params = [p for p in params if p.requires_grad]
+        self.step_size = step_size
+        self.damping = damping
+        self.cg_iters = cg_iters
+        self.kl_target = kl_target
+        self.residual_tol = residual_tol
+        self._numel = sum(p.numel() for p in self.params)
+
+    def _gradient(self, surrogate: Tensor) -> Tensor:
+        """Accept either a scalar objective (differentiated here) or a flat g."""
+        if surrogate.dim() == 0:
+            if not surrogate.requires_grad:
+                raise ValueError("scalar objective does not require grad")
+            return flat_grad(surrogate, self.params).detach()
+        if surrogate.shape != (self._numel,):
+            raise ValueError(
+                f"flat gradient must have shape ({self._numel},), got {tuple(surrogate.shape)}"
+            )
+        return surrogate.detach()
+
+    def fisher_vector_product(self, kl_fn: Callable[[], Tensor]) -> Callable[[Tensor], Tensor]:
+        """v ↦ (∇²KL + damping·I) v, with one KL forward pass shared by all calls.
+
+        ``kl_fn`` must return the mean KL(π_old ‖ π_θ) with π_old detached, so
+        its gradient is zero at θ = θ_old and its Hessian there is the Fisher.
+        """
+        kl = kl_fn()
+        grad_kl = flat_grad(kl, self.params, create_graph=True)
+
+        def Fvp(v: Tensor) -> Tensor:
+            hv = flat_grad(grad_kl @ v, self.params, retain_graph=True)
+            return hv + self.damping * v
+
+        return Fvp
+
+    def step(self, surrogate: Tensor, kl_fn: Callable[[], Tensor]) -> dict:
+        """Take one normalized NPG step in place; return diagnostics.
+
+        ``surrogate``: scalar objective to *maximise* or its flat gradient.
+        If g or F⁻¹g is non-finite, or gᵀF⁻¹g <= 0 (e.g. g = 0), the
+        parameters are left untouched and ``skipped=True`` with a ``reason``
+        is returned; the caller should log it.
+        """
+        g = self._gradient(surrogate)
+        info = {
+            "skipped": False,
+            "reason": None,
+            "grad_norm": g.norm().item(),
+            "alpha": 0.0,
+            "gFg": float("nan"),
+            "step_norm": 0.0,
+            "predicted_kl": 0.0,
+        }
+
+        def skip(reason: str) -> dict:
+            info.update(skipped=True, reason=reason)
+            return info
+
+        if not torch.isfinite(g).all():
+            return skip("non-finite gradient")
+
+        Fvp = self.fisher_vector_product(kl_fn)
+        x = conjugate_gradient(Fvp, g, iters=self.cg_iters, residual_tol=self.residual_tol)
+        if not torch.isfinite(x).all():
+            return skip("non-finite natural gradient (CG)")
+        gFg = (g @ x).item()  # ≈ gᵀF⁻¹g
+        info["gFg"] = gFg
+        if not (gFg > 0 and math.isfinite(gFg)):
+            return skip(f"gᵀF⁻¹g = {gFg:.3g} is not positive")
+
+        kl_scale = 2.0 if self.kl_target == "paper" else 1.0
+        alpha = math.sqrt(kl_scale * self.step_size / gFg)
+        full_step = alpha * x
+        # Quadratic KL model with the actual (damped) F, one extra Fvp.
+        predicted_kl = 0.5 * (full_step @ Fvp(full_step)).item()
+
+        with torch.no_grad():
+            offset = 0
+            for p in self.params:
+                n = p.numel()
+                p.add_(full_step[offset : offset + n].view_as(p))
+                offset += n
+
+        info.update(
+            alpha=alpha,
+            step_norm=full_step.norm().item(),
+            predicted_kl=predicted_kl,
+        )
+        return info
