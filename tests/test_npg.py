@@ -107,7 +107,7 @@ def test_step_matches_direct_solve(problem, delta):
     expected = math.sqrt(2 * delta / (g @ Finv_g)) * Finv_g
 
     state = {k: v.clone() for k, v in pi.state_dict().items()}
-    step, info = take_step(pi, kl_fn, objective(), step_size=delta, damping=damping, cg_iters=10)
+    step, info = take_step(pi, kl_fn, objective(), step_size=delta, damping=damping, cg_iters=10, step_rule="kl")
     assert not info["skipped"]
     torch.testing.assert_close(step, expected, atol=1e-5, rtol=1e-5)
     assert info["predicted_kl"] == pytest.approx(delta, rel=1e-6)
@@ -115,7 +115,7 @@ def test_step_matches_direct_solve(problem, delta):
 
     pi.load_state_dict(state)
     step_mjrl, info_mjrl = take_step(
-        pi, kl_fn, objective(), step_size=delta, damping=damping, kl_target="mjrl"
+        pi, kl_fn, objective(), step_size=delta, damping=damping, step_rule="eq4"
     )
     torch.testing.assert_close(step_mjrl * math.sqrt(2), expected, atol=1e-5, rtol=1e-5)
     assert info_mjrl["predicted_kl"] == pytest.approx(delta / 2, rel=1e-6)
@@ -124,10 +124,10 @@ def test_step_matches_direct_solve(problem, delta):
 def test_kl_after_step_close_to_delta(problem):
     pi, obs, objective, kl_fn, _ = problem
     delta = 1e-4
-    take_step(pi, kl_fn, objective(), step_size=delta)
+    take_step(pi, kl_fn, objective(), step_size=delta)  # eq. 4: KL is delta / 2
     with torch.no_grad():
         kl = kl_fn().item()
-    assert kl == pytest.approx(delta, rel=0.10)
+    assert kl == pytest.approx(delta / 2, rel=0.10)
 
 
 def test_non_finite_gradient_is_skipped(problem):
@@ -177,7 +177,7 @@ def test_works_in_float32():
     act = mu_old + torch.randn(256, 2)
     adv = torch.randn(256)
     obj = (log_prob(pi(obs), log_std.expand(256, 2), act) * adv).mean()
-    info = NaturalGradient(params, step_size=1e-3, cg_iters=10).step(obj, kl_fn)
+    info = NaturalGradient(params, step_size=1e-3, cg_iters=10, step_rule="kl").step(obj, kl_fn)
     assert not info["skipped"]
     with torch.no_grad():
         assert kl_fn().item() == pytest.approx(1e-3, rel=0.2)

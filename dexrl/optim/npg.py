@@ -78,12 +78,11 @@ class NaturalGradient:
     The step size δ is a KL budget, not a learning rate. With x = F⁻¹g, the
     quadratic model of the KL after a step α x is ½ α² xᵀF x = ½ α² gᵀF⁻¹g.
 
-    - ``kl_target="paper"`` (default): set that model equal to δ,
-      ½ α² gᵀF⁻¹g = δ  ⇒  α = sqrt(2δ / gᵀF⁻¹g). δ is then the KL of the step
-      (the trust-region reading of δ, as in TRPO).
-    - ``kl_target="mjrl"``: α = sqrt(δ / gᵀF⁻¹g), what the released mjrl
-      code does (and eq. 4 of the paper literally prints); the predicted KL
-      is δ/2, i.e. the step is sqrt(2) times smaller.
+    - ``step_rule="eq4"`` (default): α = sqrt(δ / gᵀF⁻¹g), the paper's eq. 4
+      and the released mjrl code alike; the predicted KL of a step is δ/2.
+    - ``step_rule="kl"``: set that model equal to δ, ½ α² gᵀF⁻¹g = δ
+      ⇒ α = sqrt(2δ / gᵀF⁻¹g), so δ is the KL of the step (the trust-region
+      reading, as in TRPO); the step is sqrt(2) times larger.
 
     Scale invariance: x is linear in g and α ∝ 1/sqrt(gᵀF⁻¹g), so replacing g
     by c·g (c > 0) leaves α x unchanged; only the direction of g matters
@@ -99,18 +98,18 @@ class NaturalGradient:
         step_size: float,
         damping: float = 1e-4,
         cg_iters: int = 10,
-        kl_target: Literal["paper", "mjrl"] = "paper",
+        step_rule: Literal["eq4", "kl"] = "eq4",
         residual_tol: float = 1e-10,
     ):
-        if kl_target not in ("paper", "mjrl"):
-            raise ValueError(f"kl_target must be 'paper' or 'mjrl', got {kl_target!r}")
+        if step_rule not in ("eq4", "kl"):
+            raise ValueError(f"step_rule must be 'eq4' or 'kl', got {step_rule!r}")
         if step_size <= 0:
             raise ValueError(f"step_size must be > 0, got {step_size}")
         self.params = [p for p in params if p.requires_grad]
         self.step_size = step_size
         self.damping = damping
         self.cg_iters = cg_iters
-        self.kl_target = kl_target
+        self.step_rule = step_rule
         self.residual_tol = residual_tol
         self._numel = sum(p.numel() for p in self.params)
 
@@ -176,7 +175,7 @@ class NaturalGradient:
         if not (gFg > 0 and math.isfinite(gFg)):
             return skip(f"gᵀF⁻¹g = {gFg:.3g} is not positive")
 
-        kl_scale = 2.0 if self.kl_target == "paper" else 1.0
+        kl_scale = 2.0 if self.step_rule == "kl" else 1.0
         alpha = math.sqrt(kl_scale * self.step_size / gFg)
         full_step = alpha * x
         # Quadratic KL model with the actual (damped) F, one extra Fvp.
