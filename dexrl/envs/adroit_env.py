@@ -1,0 +1,219 @@
+"""AdroitEnv: num_envs ADROIT simulations in one TorchRL environment.
+
+All simulations live in one `mujoco.batch.Batch`, which steps them on MuJoCo's
+own thread pool (C threads, no GIL) and exposes every simulation's fields as one
+(num_envs, ...) array. Observations, rewards and goal flags are computed by the
+task as vectorised numpy over those arrays, so the step has no per-simulation
+Python. Randomised model fields (body_pos, site_pos, body_quat and, with
+variations, mass and size) are expanded per simulation.
+
+Each step's output carries, besides observation/reward/done flags:
+``goal_achieved`` (goal holds at this step), ``goal_steps`` (running count in
+this episode), ``success`` (goal_steps above the task's threshold: the released
+code's ``evaluate_success`` read at any step), ``step_count``,
+``invalid_action`` (the action had a NaN/inf: zero control applied and the
+episode truncated) and ``unstable`` (MuJoCo warned of a diverging state or the
+state went non-finite: episode truncated). Finished simulations are reset by
+TorchRL's partial reset with fresh randomisation from their own generators.
+"""
+
+from typing import Optional
+
+import mujoco
+import numpy as np
+import torch
+from mujoco.batch import Batch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from .model import load_model
+from .tasks import TASKS, SimArrays
+from .variations import ObjectScaling, Scale
+
+FRAME_SKIP = 5
+REWARDS = ("shaped", "sparse")
+_DIVERGENCE = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                                mujoco.mjtWarning.mjWARN_BADQVEL)]
+_RANDOMISED_FIELDS = ("body_pos", "site_pos", "body_quat")
+
+
+def check_task(task: str) -> str:
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
+    return task
+
+
+class AdroitEnv(EnvBase):
+    """One ADROIT task, num_envs independent simulations, batch_size [num_envs]."""
+
+    def __init__(
+        self,
+        task: str,
+        num_envs: int = 1,
+        reward: str = "shaped",
+        seed: Optional[int] = None,
+        mass_scale: Scale = 1.0,
+        size_scale: Scale = 1.0,
+        threads: int = 0,
+    ):
+        check_task(task)
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if reward not in REWARDS:
+            raise ValueError(f"unknown reward {reward!r}; valid rewards: {', '.join(REWARDS)}")
+        if not isinstance(threads, (int, np.integer)) or threads < 0:
+            raise ValueError(f"threads must be an integer >= 0 (0: all cores), got {threads!r}")
+        num_envs = int(num_envs)
+        super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
+        self.task_name, self.reward_type, self.num_envs = task, reward, num_envs
+        model = load_model(task)
+        self.task = TASKS[task](model)
+        self.scaling = ObjectScaling(model, self.task.object_body, mass_scale, size_scale)
+        self.batch = Batch(model, num_envs, nthread=int(threads))
+
+        self._sim = SimArrays(**{f: self.batch.bind(f) for f in SimArrays.__dataclass_fields__})
+        self._ctrl, self._time = self.batch.bind("ctrl"), self.batch.bind("time")
+        fields = _RANDOMISED_FIELDS + (self.scaling_fields if self.scaling.active else ())
+        self._fields = {f: self.batch.expand(f) for f in fields}
+        lo, hi = model.actuator_ctrlrange.T
+        self._act_mid, self._act_rng = (lo + hi) / 2.0, (hi - lo) / 2.0
+        self._draws = len(self.task.randomisation) + ObjectScaling.draws
+
+        self.goal_steps = np.zeros(num_envs, np.int64)
+        self.step_count = np.zeros(num_envs, np.int64)
+        self.mass_scales, self.size_scales = np.ones(num_envs), np.ones(num_envs)
+        self._make_specs()
+        self._rngs: list[np.random.Generator] = []
+        self.set_seed(seed)
+
+    scaling_fields = ("body_mass", "body_inertia", "geom_size", "geom_pos", "geom_rbound", "geom_aabb",
+                      "site_pos", "site_size")
+
+    @property
+    def horizon(self) -> int:
+        return self.task.horizon
+
+    def _make_specs(self) -> None:
+        n, shape = self.num_envs, (self.num_envs, 1)
+        flag = lambda: Categorical(2, shape=shape, dtype=torch.bool)  # noqa: E731
+        count = lambda: Unbounded(shape=shape, dtype=torch.int64)  # noqa: E731
+        self.observation_spec = Composite(
+            observation=Unbounded(shape=(n, self.task.obs_dim), dtype=torch.float32),
+            goal_achieved=flag(), goal_steps=count(), success=flag(), step_count=count(),
+            invalid_action=flag(), unstable=flag(), shape=(n,),
+        )
+        self.action_spec = Bounded(-1.0, 1.0, shape=(n, self.task.act_dim), dtype=torch.float32)
+        self.reward_spec = Unbounded(shape=shape, dtype=torch.float32)
+        self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=(n,))
+
+    # -- seeding ---------------------------------------------------------------
+    def _set_seed(self, seed: Optional[int]) -> Optional[int]:
+        """One generator per simulation, spawned from the seed: a seed fixes every episode."""
+        children = np.random.SeedSequence(seed).spawn(self.num_envs)
+        self._rngs = [np.random.default_rng(s) for s in children]
+        return seed
+
+    def rng_state(self) -> list[dict]:
+        return [r.bit_generator.state for r in self._rngs]
+
+    def set_rng_state(self, states: list[dict]) -> None:
+        if len(states) != self.num_envs:
+            raise ValueError(f"rng state for {len(states)} simulations, env has {self.num_envs}")
+        for r, s in zip(self._rngs, states):
+            r.bit_generator.state = s
+
+    # -- reset -----------------------------------------------------------------
+    def _reset(self, tensordict: Optional[TensorDictBase] = None, **kwargs) -> TensorDictBase:
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(self.num_envs).numpy()
+        ids = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        if len(ids):
+            self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
+            u = np.stack([self._rngs[i].random(self._draws) for i in ids])
+            k = len(self.task.randomisation)
+            self.task.randomise(self._fields, ids, u[:, :k])
+            if self.scaling.active:
+                self.mass_scales[ids], self.size_scales[ids] = self.scaling.apply(self._fields, ids, u[:, k:])
+                self.batch.set_const(ids)
+            self.batch.forward(ids)
+            self.goal_steps[ids] = 0
+            self.step_count[ids] = 0
+        return self._output(np.zeros(self.num_envs, bool), np.zeros(self.num_envs, bool), stepped=False)
+
+    def reset_to_state(self, qpos: np.ndarray, qvel: np.ndarray, **fields: np.ndarray) -> TensorDictBase:
+        """Start every simulation from a recorded state (qpos, qvel and the task's model fields).
+
+        The keyword names are the task's recorded-state keys (door: door_body_pos;
+        hammer: board_pos; pen: desired_orien; relocate: obj_pos, target_pos), as
+        in the released demonstrations' ``init_state_dict``.
+        """
+        n, model = self.num_envs, self.batch.model
+        unknown = set(fields) - set(self.task.state_fields)
+        if unknown:
+            raise ValueError(f"{self.task_name} has no state field(s) {sorted(unknown)}; "
+                             f"expected {sorted(self.task.state_fields)}")
+        qpos, qvel = np.broadcast_to(qpos, (n, model.nq)), np.broadcast_to(qvel, (n, model.nv))
+        self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._sim.qpos[:] = qpos
+        self._sim.qvel[:] = qvel
+        for key, value in fields.items():
+            field, name = self.task.state_fields[key]
+            index = model.body(name).id if field.startswith("body") else model.site(name).id
+            self._fields[field][:, index] = value
+        self.batch.forward()
+        self.goal_steps[:] = 0
+        self.step_count[:] = 0
+        return self._output(np.zeros(n, bool), np.zeros(n, bool), stepped=False)
+
+    # -- step ------------------------------------------------------------------
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action")
+        expected = (self.num_envs, self.task.act_dim)
+        if tuple(action.shape) != expected:
+            raise ValueError(f"{self.task_name}: action must have shape {expected} "
+                             f"(num_envs, action dim), got {tuple(action.shape)}")
+        a = action.detach().to("cpu", torch.float64).numpy()
+        invalid = ~np.isfinite(a).all(1)
+        if invalid.any():
+            a = np.where(invalid[:, None], 0.0, a)
+        self._ctrl[:] = self._act_mid + np.clip(a, -1.0, 1.0) * self._act_rng
+        warnings = self.batch.warning[:, _DIVERGENCE, 1].sum(1)
+        time = self._time.copy()
+        self.batch.step(nstep=FRAME_SKIP)
+        # MuJoCo resets a diverged simulation itself (its time restarts) and counts a warning
+        unstable = (self.batch.warning[:, _DIVERGENCE, 1].sum(1) > warnings) | (self._time < time)
+        unstable |= ~(np.isfinite(self._sim.qpos).all(1) & np.isfinite(self._sim.qvel).all(1))
+        self.step_count += 1
+        return self._output(invalid, unstable)
+
+    def _output(self, invalid: np.ndarray, unstable: np.ndarray, stepped: bool = True) -> TensorDictBase:
+        """The step's TensorDict; after a reset (stepped=False) nothing is counted or done."""
+        n = self.num_envs
+        col = lambda x: torch.from_numpy(np.ascontiguousarray(x)).reshape(n, 1)  # noqa: E731
+        out = {"observation": torch.from_numpy(self.task.observe(self._sim).astype(np.float32))}
+        if stepped:
+            outcome = self.task.evaluate(self._sim)
+            goal, terminated = outcome.goal, outcome.dropped
+            self.goal_steps += goal
+            truncated = (self.step_count >= self.task.horizon) | invalid | unstable
+            reward = outcome.shaped_reward if self.reward_type == "shaped" else goal.astype(np.float64)
+            out["reward"] = col(reward.astype(np.float32))
+        else:
+            goal = terminated = truncated = np.zeros(n, bool)
+        out.update(
+            done=col(terminated | truncated), terminated=col(terminated), truncated=col(truncated),
+            goal_achieved=col(goal), goal_steps=col(self.goal_steps.copy()),
+            success=col(self.goal_steps > self.task.success_steps), step_count=col(self.step_count.copy()),
+            invalid_action=col(invalid), unstable=col(unstable),
+        )
+        return TensorDict(out, batch_size=self.batch_size)
+
+    # -- rendering -------------------------------------------------------------
+    def sim_model_data(self, sim: int = 0) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """Simulation sim's model and forwarded data, e.g. for mujoco.Renderer."""
+        model = self.batch.get_model(sim)
+        data = self.batch.get_data(sim)
+        mujoco.mj_forward(model, data)
+        return model, data

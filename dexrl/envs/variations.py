@@ -1,0 +1,62 @@
+"""Physical variations of the manipulated object, for the robustness experiments.
+
+A scale is either fixed (a number) or a range (low, high) drawn uniformly per
+simulation at every reset. Mass scales the body's mass and inertia; size scales
+its geoms and sites about the body frame (and the inertia by size squared, as
+for a body of that shape).
+"""
+
+from typing import Sequence, Union
+
+import numpy as np
+
+Scale = Union[float, Sequence[float]]
+
+FIELDS = ("body_mass", "body_inertia", "geom_size", "geom_pos", "geom_rbound", "geom_aabb", "site_pos", "site_size")
+
+
+def parse_scale(name: str, value: Scale) -> tuple[float, float]:
+    """A scale as (low, high); a number is the range (v, v)."""
+    if isinstance(value, (int, float)):
+        low = high = float(value)
+    else:
+        try:
+            low, high = (float(v) for v in value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a number or [low, high], got {value!r}") from None
+    if not (np.isfinite(low) and np.isfinite(high) and 0.0 < low <= high):
+        raise ValueError(f"{name} must be positive with low <= high, got {value!r}")
+    return low, high
+
+
+class ObjectScaling:
+    """Per-simulation mass and size of one body, redrawn at each reset."""
+
+    draws = 2
+
+    def __init__(self, model, body: str, mass_scale: Scale = 1.0, size_scale: Scale = 1.0):
+        self.body = model.body(body).id
+        self.geoms = np.flatnonzero(model.geom_bodyid == self.body)
+        self.sites = np.flatnonzero(model.site_bodyid == self.body)
+        self.mass_range = parse_scale("mass_scale", mass_scale)
+        self.size_range = parse_scale("size_scale", size_scale)
+        self.base = {f: np.array(getattr(model, f)) for f in FIELDS}
+
+    @property
+    def active(self) -> bool:
+        return self.mass_range != (1.0, 1.0) or self.size_range != (1.0, 1.0)
+
+    def apply(self, fields: dict[str, np.ndarray], ids: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Write the scales drawn from u (len(ids), 2) for simulations ids; return them."""
+        (m_lo, m_hi), (s_lo, s_hi) = self.mass_range, self.size_range
+        mass = m_lo + (m_hi - m_lo) * u[:, 0]
+        size = s_lo + (s_hi - s_lo) * u[:, 1]
+        b, g, s = self.body, self.geoms, self.sites
+        fields["body_mass"][ids, b] = self.base["body_mass"][b] * mass
+        fields["body_inertia"][ids, b] = self.base["body_inertia"][b] * (mass * size**2)[:, None]
+        for name, index in (("geom_size", g), ("geom_pos", g), ("geom_rbound", g), ("geom_aabb", g),
+                            ("site_pos", s), ("site_size", s)):
+            base = self.base[name][index]
+            scale = size.reshape(-1, *([1] * base.ndim))
+            fields[name][ids[:, None], index] = base * scale
+        return mass, size
