@@ -1,0 +1,141 @@
+"""Restricted unpickling: load pickles whose globals come from an explicit allowlist.
+
+Nothing outside the allowlist is imported or called; any other global raises
+:class:`ForbiddenGlobalError`. Used by the hand_dapg demo and mjrl policy loaders.
+"""
+
+from __future__ import annotations
+
+import io
+import pickle
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy._core import multiarray as _np_multiarray
+
+__all__ = [
+    "PickleLoadError",
+    "ForbiddenGlobalError",
+    "NUMPY_GLOBALS",
+    "RestrictedUnpickler",
+    "load_restricted",
+    "loads_restricted",
+    "load_stream",
+]
+
+# numpy pickles written with numpy < 2 name ``numpy.core``; numpy >= 2 moved it to ``numpy._core``.
+NUMPY_GLOBALS: dict[tuple[str, str], Any] = {}
+for _mod in ("numpy.core.multiarray", "numpy._core.multiarray"):
+    NUMPY_GLOBALS[(_mod, "_reconstruct")] = _np_multiarray._reconstruct
+    NUMPY_GLOBALS[(_mod, "scalar")] = _np_multiarray.scalar
+NUMPY_GLOBALS[("numpy", "ndarray")] = np.ndarray
+NUMPY_GLOBALS[("numpy", "dtype")] = np.dtype
+
+
+class PickleLoadError(ValueError):
+    """A pickle file could not be loaded (missing data, corrupt, or wrong content)."""
+
+
+class ForbiddenGlobalError(PickleLoadError):
+    """The pickle references a global that is not on the allowlist."""
+
+
+class RestrictedUnpickler(pickle.Unpickler):
+    """Unpickler whose ``find_class`` only resolves names in ``allowed``.
+
+    ``allowed`` maps ``(module, name)`` to the object to return; ``source`` names the
+    data in error messages; ``persistent_load`` optionally handles persistent ids.
+    """
+
+    def __init__(
+        self,
+        file: io.BufferedIOBase,
+        allowed: Mapping[tuple[str, str], Any],
+        source: str,
+        *,
+        encoding: str = "ASCII",
+        persistent_load: Callable[[Any], Any] | None = None,
+    ) -> None:
+        super().__init__(file, encoding=encoding)
+        self._allowed = allowed
+        self._source = source
+        if persistent_load is not None:
+            self.persistent_load = persistent_load
+
+    def find_class(self, module: str, name: str) -> Any:
+        try:
+            return self._allowed[(module, name)]
+        except KeyError:
+            raise ForbiddenGlobalError(
+                f"{self._source}: refusing to load global {module}.{name}; "
+                f"this loader only allows {_describe(self._allowed)}"
+            ) from None
+
+
+def _describe(allowed: Mapping[tuple[str, str], Any]) -> str:
+    names = sorted({f"{m}.{n}" for m, n in allowed})
+    return ", ".join(names) if names else "no globals"
+
+
+def loads_restricted(
+    data: bytes,
+    allowed: Mapping[tuple[str, str], Any],
+    source: str,
+    *,
+    encoding: str = "ASCII",
+    persistent_load: Callable[[Any], Any] | None = None,
+    allow_trailing: bool = False,
+) -> Any:
+    """Unpickle ``data`` with :class:`RestrictedUnpickler`; errors become :class:`PickleLoadError`."""
+    f = io.BytesIO(data)
+    obj = load_stream(f, allowed, source, encoding=encoding, persistent_load=persistent_load)
+    if not allow_trailing and f.read(1):
+        raise PickleLoadError(f"{source}: unexpected data after the end of the pickle")
+    return obj
+
+
+def load_stream(
+    f: io.BufferedIOBase,
+    allowed: Mapping[tuple[str, str], Any],
+    source: str,
+    *,
+    encoding: str = "ASCII",
+    persistent_load: Callable[[Any], Any] | None = None,
+) -> Any:
+    """Read one pickle from ``f`` at its current position (may be followed by more data)."""
+    unpickler = RestrictedUnpickler(
+        f, allowed, source, encoding=encoding, persistent_load=persistent_load
+    )
+    try:
+        return unpickler.load()
+    except PickleLoadError as exc:
+        if str(exc).startswith(source):
+            raise
+        raise type(exc)(f"{source}: {exc}") from exc
+    except Exception as exc:  # truncated/corrupt streams raise many exception types
+        raise PickleLoadError(
+            f"{source}: truncated or corrupt pickle ({type(exc).__name__}: {exc})"
+        ) from exc
+
+
+def load_restricted(
+    path: str | Path,
+    allowed: Mapping[tuple[str, str], Any],
+    *,
+    encoding: str = "ASCII",
+    what: str = "pickle",
+) -> Any:
+    """Read the file at ``path`` and unpickle it with only the ``allowed`` globals.
+
+    Raises FileNotFoundError if it is missing and :class:`PickleLoadError` (a
+    ValueError) if it is empty, truncated, corrupt or uses another global.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} file not found: {path}")
+    data = path.read_bytes()
+    if not data:
+        raise PickleLoadError(f"{path}: file is empty, expected a {what}")
+    return loads_restricted(data, allowed, str(path), encoding=encoding)

@@ -1,0 +1,113 @@
+"""The hand_dapg demonstration loader."""
+
+from __future__ import annotations
+
+import os
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dexrl.demos.hand_dapg import load_hand_dapg_demos
+
+SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+DOOR_DEMOS = SHARED / "demos" / "hand_dapg" / "door-v0_demos.pickle"
+needs_shared = pytest.mark.skipif(
+    not DOOR_DEMOS.is_file(), reason=f"{DOOR_DEMOS} not found (set DEXRL_SHARED)"
+)
+
+# From SOURCE.md.
+DOOR_LENGTHS = [300, 300, 300, 300, 300, 293, 284, 265, 265, 291, 247, 236, 271,
+                242, 277, 257, 260, 223, 257, 277, 288, 289, 256, 226, 225]  # fmt: skip
+
+
+@needs_shared
+def test_door_demos():
+    demos = load_hand_dapg_demos(DOOR_DEMOS)
+    assert len(demos) == 25
+    assert [len(d["observations"]) for d in demos] == DOOR_LENGTHS
+    assert sum(DOOR_LENGTHS) == 6729
+    for d in demos:
+        t = len(d["observations"])
+        assert d["observations"].shape == (t, 39) and d["observations"].dtype == np.float64
+        assert d["actions"].shape == (t, 28) and d["actions"].dtype == np.float64
+        assert d["rewards"].shape == (t,)
+        init = d["init_state_dict"]
+        assert {k: v.shape for k, v in init.items()} == {
+            "qpos": (30,), "qvel": (30,), "door_body_pos": (3,)
+        }  # fmt: skip
+        assert not init["qpos"].any() and not init["qvel"].any()
+    returns = [d["rewards"].sum() for d in demos]
+    assert 230 < min(returns) < 231 and 1496 < max(returns) < 1497
+
+
+def test_missing_demo_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="missing_demos.pickle"):
+        load_hand_dapg_demos(tmp_path / "missing_demos.pickle")
+
+
+@needs_shared
+def test_truncated_demo_file(tmp_path):
+    bad = tmp_path / "door-truncated.pickle"
+    bad.write_bytes(DOOR_DEMOS.read_bytes()[:1000])
+    with pytest.raises(ValueError, match=r"door-truncated\.pickle.*truncated"):
+        load_hand_dapg_demos(bad)
+
+
+def test_empty_demo_file(tmp_path):
+    bad = tmp_path / "empty.pickle"
+    bad.write_bytes(b"")
+    with pytest.raises(ValueError, match=r"empty\.pickle.*empty"):
+        load_hand_dapg_demos(bad)
+
+
+def test_disallowed_global_is_not_executed(tmp_path):
+    marker = tmp_path / "pwned"
+    bad = tmp_path / "evil.pickle"
+    bad.write_bytes(b"cos\nsystem\n(S'touch " + str(marker).encode() + b"'\ntR.")
+    with pytest.raises(ValueError, match=r"evil\.pickle.*refusing to load global os\.system"):
+        load_hand_dapg_demos(bad)
+    assert not marker.exists()
+
+
+def test_pickled_function_reference_is_refused(tmp_path):
+    bad = tmp_path / "func.pickle"
+    bad.write_bytes(pickle.dumps([{"observations": os.system}], protocol=3))
+    with pytest.raises(ValueError, match=r"func\.pickle.*refusing to load global (os|posix|nt)\.system"):
+        load_hand_dapg_demos(bad)
+
+
+@pytest.mark.parametrize(
+    "obj, match",
+    [
+        ({"observations": 1}, "list of trajectories"),
+        ([], "list of trajectories"),
+        ([[1, 2]], "demo 0 to be a dict"),
+        ([{"observations": np.zeros((3, 2))}], "keys"),
+        (
+            [{"observations": np.zeros((3, 2)), "actions": np.zeros((2, 1)),
+              "rewards": np.zeros(3), "init_state_dict": {}}],
+            "same length",
+        ),  # fmt: skip
+        (
+            [{"observations": np.zeros((3, 2)), "actions": np.zeros((3, 1)),
+              "rewards": np.zeros(3), "init_state_dict": {"qpos": [0.0]}}],
+            "init_state_dict",
+        ),  # fmt: skip
+    ],
+)
+def test_wrong_structure(tmp_path, obj, match):
+    bad = tmp_path / "wrong.pickle"
+    bad.write_bytes(pickle.dumps(obj, protocol=3))
+    with pytest.raises(ValueError, match=rf"wrong\.pickle.*{match}"):
+        load_hand_dapg_demos(bad)
+
+
+def test_roundtrip_of_valid_structure(tmp_path):
+    traj = {"observations": np.ones((4, 3)), "actions": np.zeros((4, 2)),
+            "rewards": np.arange(4.0), "init_state_dict": {"qpos": np.zeros(5)}}  # fmt: skip
+    path = tmp_path / "ok.pickle"
+    path.write_bytes(pickle.dumps([traj, traj], protocol=3))
+    demos = load_hand_dapg_demos(path)
+    assert len(demos) == 2 and np.array_equal(demos[1]["rewards"], np.arange(4.0))

@@ -1,0 +1,174 @@
+"""GaussianMLP, its TorchRL actor, and the mjrl policy loader."""
+
+from __future__ import annotations
+
+import os
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from dexrl.demos.hand_dapg import load_hand_dapg_demos
+from dexrl.policies.gaussian_mlp import GaussianMLP, make_actor
+from dexrl.policies.mjrl import load_mjrl_policy, read_mjrl_policy_arrays
+
+SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+HAND_DAPG = SHARED / "demos" / "hand_dapg"
+needs_shared = pytest.mark.skipif(
+    not (HAND_DAPG / "policies").is_dir(),
+    reason=f"hand_dapg policies not found under {HAND_DAPG} (set DEXRL_SHARED)",
+)
+
+# SOURCE.md's table: layer sizes and parameter count d (weights + biases + log_std).
+POLICIES = {
+    "door": ((39, 32, 32, 28), 3288),
+    "hammer": ((46, 32, 32, 26), 3444),
+    "pen": ((45, 64, 64, 24), 8688),
+    "relocate": ((39, 32, 32, 30), 3356),
+}
+
+
+def policy_path(task: str) -> Path:
+    return HAND_DAPG / "policies" / f"{task}-v0.pickle"
+
+
+# ---------------------------------------------------------------- GaussianMLP
+
+
+@pytest.mark.parametrize("batch", [(5,), (3, 4)])
+def test_gaussian_mlp_shapes(batch):
+    net = GaussianMLP(7, 3)
+    loc, scale = net(torch.randn(*batch, 7))
+    assert loc.shape == scale.shape == (*batch, 3)
+    assert torch.allclose(scale, torch.ones_like(scale))  # init_log_std = 0
+
+
+def test_gaussian_mlp_init_and_transformations():
+    torch.manual_seed(0)
+    net = GaussianMLP(4, 2, hidden_sizes=(8, 6), init_log_std=-0.5)
+    assert [tuple(l.weight.shape) for l in net.layers] == [(8, 4), (6, 8), (2, 6)]
+    assert net.layers[-1].weight.abs().max() < 0.01  # scaled by 0.01 at init
+    assert torch.allclose(net.log_std, torch.full((2,), -0.5))
+    obs = torch.randn(10, 4)
+    loc0, _ = net(obs)
+    shift, scale = torch.randn(4), torch.rand(4) + 0.5
+    net.set_transformations(shift, scale, torch.tensor([1.0, -2.0]), torch.tensor([3.0, 0.5]))
+    loc1, _ = net(obs * (scale + 1e-8) + shift)
+    assert torch.allclose(loc1, loc0 * torch.tensor([3.0, 0.5]) + torch.tensor([1.0, -2.0]), atol=1e-5)
+    with pytest.raises(ValueError, match="in_shift must have shape"):
+        net.set_transformations(in_shift=torch.zeros(5))
+
+
+def test_clamp_log_std():
+    net = GaussianMLP(3, 4, min_log_std=-3.0)
+    with torch.no_grad():
+        net.log_std.copy_(torch.tensor([-5.0, -3.0, 0.0, 1.0]))
+    net.clamp_log_std_()
+    assert net.log_std.tolist() == [-3.0, -3.0, 0.0, 1.0]
+    assert isinstance(net.log_std, torch.nn.Parameter) and net.log_std.requires_grad
+
+
+def test_make_actor_samples_and_deterministic_mode():
+    torch.manual_seed(0)
+    net = GaussianMLP(6, 3, init_log_std=-1.0)
+    actor = make_actor(net)
+    td = TensorDict({"observation": torch.randn(5, 6)}, batch_size=[5])
+    out = actor(td.clone())
+    assert out["action"].shape == (5, 3)
+    assert not torch.allclose(out["action"], out["loc"])  # sampled
+    dist = torch.distributions.Independent(torch.distributions.Normal(out["loc"], out["scale"]), 1)
+    assert torch.allclose(out["action_log_prob"], dist.log_prob(out["action"]))
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        out = actor(td.clone())
+    assert torch.equal(out["action"], out["loc"])
+    assert torch.equal(out["loc"], net(td["observation"])[0])
+
+
+# ---------------------------------------------------------------- mjrl loader
+
+
+@needs_shared
+@pytest.mark.parametrize("task", sorted(POLICIES))
+def test_released_policy_loads(task):
+    sizes, d = POLICIES[task]
+    net = load_mjrl_policy(policy_path(task), obs_dim=sizes[0], act_dim=sizes[-1])
+    assert (net.obs_dim, *net.hidden_sizes, net.act_dim) == sizes
+    assert [l.in_features for l in net.layers] + [net.act_dim] == list(sizes)
+    assert sum(p.numel() for p in net.parameters()) == d
+    assert net.min_log_std == -3.0
+    assert net.log_std.min() >= -3.0  # already clamped in the file
+    if task == "pen":  # no transformations: zeros and ones
+        assert torch.all(net.in_shift == 0) and torch.all(net.in_scale == 1)
+        assert torch.all(net.out_shift == 0) and torch.all(net.out_scale == 1)
+
+
+@needs_shared
+@pytest.mark.parametrize("task", sorted(POLICIES))
+def test_forward_matches_numpy_formula(task):
+    a = read_mjrl_policy_arrays(policy_path(task))
+    net = load_mjrl_policy(policy_path(task))
+    rng = np.random.default_rng(0)
+    obs = a.in_shift + a.in_scale * rng.standard_normal((16, a.obs_dim))  # typical inputs
+    h = (obs - a.in_shift) / (a.in_scale + 1e-8)
+    h = np.tanh(h @ a.weights[0].T + a.biases[0])
+    h = np.tanh(h @ a.weights[1].T + a.biases[1])
+    mu = (h @ a.weights[2].T + a.biases[2]) * a.out_scale + a.out_shift
+    loc, scale = net(torch.as_tensor(obs, dtype=torch.float32))
+    np.testing.assert_allclose(loc.detach().numpy(), mu, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(scale.detach().numpy(), np.broadcast_to(np.exp(a.log_std), mu.shape), rtol=1e-6)
+
+
+@needs_shared
+def test_door_in_shift_is_demo_mean():
+    demos = load_hand_dapg_demos(HAND_DAPG / "door-v0_demos.pickle")
+    obs = np.concatenate([d["observations"] for d in demos])
+    net = load_mjrl_policy(policy_path("door"))
+    assert np.allclose(net.in_shift.numpy(), obs.mean(axis=0), rtol=1e-6, atol=1e-6)
+
+
+def test_missing_policy_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nope.pickle"):
+        load_mjrl_policy(tmp_path / "nope.pickle")
+
+
+@needs_shared
+def test_truncated_policy_file(tmp_path):
+    bad = tmp_path / "door-truncated.pickle"
+    bad.write_bytes(policy_path("door").read_bytes()[:1000])
+    with pytest.raises(ValueError, match=r"door-truncated\.pickle.*truncated"):
+        load_mjrl_policy(bad)
+
+
+def test_not_an_mjrl_policy(tmp_path):
+    bad = tmp_path / "list.pickle"
+    bad.write_bytes(pickle.dumps([1, 2, 3], protocol=3))
+    with pytest.raises(ValueError, match=r"list\.pickle.*not an mjrl policy"):
+        load_mjrl_policy(bad)
+
+
+def test_policy_loader_refuses_other_globals(tmp_path):
+    marker = tmp_path / "pwned"
+    bad = tmp_path / "evil.pickle"
+    bad.write_bytes(b"cos\nsystem\n(S'touch " + str(marker).encode() + b"'\ntR.")
+    with pytest.raises(ValueError, match=r"evil\.pickle.*refusing to load global os\.system"):
+        load_mjrl_policy(bad)
+    assert not marker.exists()
+
+
+def test_policy_loader_getattr_only_on_variable_functions(tmp_path):
+    bad = tmp_path / "getattr.pickle"
+    bad.write_bytes(b"cbuiltins\ngetattr\n(S'abc'\nS'upper'\ntR.")
+    with pytest.raises(ValueError, match="getattr"):
+        load_mjrl_policy(bad)
+
+
+@needs_shared
+def test_wrong_obs_and_act_dim():
+    with pytest.raises(ValueError, match=r"door-v0\.pickle.*observations of size 39.*gives 45"):
+        load_mjrl_policy(policy_path("door"), obs_dim=45)
+    with pytest.raises(ValueError, match=r"actions of size 28.*expects 24"):
+        load_mjrl_policy(policy_path("door"), obs_dim=39, act_dim=24)
