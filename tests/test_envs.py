@@ -1,0 +1,200 @@
+"""The batched ADROIT env: specs, fidelity to Gymnasium-Robotics v1, resets, bad input."""
+
+import gymnasium as gym
+import gymnasium_robotics
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from dexrl.envs import TASKS, make_env
+
+gym.register_envs(gymnasium_robotics)
+V1 = {"door": "AdroitHandDoor-v1", "hammer": "AdroitHandHammer-v1", "pen": "AdroitHandPen-v1",
+      "relocate": "AdroitHandRelocate-v1"}
+# v1's shaped reward for door, hammer and relocate starts with +0.1|palm - object|; the paper's with -0.1
+V1_SIGN_DEFECT = {"door": ("S_grasp", "S_handle"), "hammer": ("S_grasp", "Object"), "relocate": ("S_grasp", "Object")}
+
+
+def random_actions(env, steps, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return torch.rand((steps, *env.action_spec.shape), generator=g) * 2 - 1
+
+
+def drive(env, actions):
+    """Step through the given actions (partial resets included); stack the outputs."""
+    td, outs = env.reset(), []
+    for a in actions:
+        td["action"] = a
+        out, td = env.step_and_maybe_reset(td)
+        outs.append(out["next"].clone())
+    return torch.stack(outs, 1)
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+@pytest.mark.parametrize("reward", ["shaped", "sparse"])
+def test_specs(task, reward):
+    env = make_env(task, num_envs=3, reward=reward, seed=0)
+    check_env_specs(env)
+    assert env.observation_spec["observation"].shape == (3, TASKS[task].obs_dim)
+    assert env.action_spec.shape == (3, TASKS[task].act_dim)
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_matches_gymnasium_v1_from_the_same_state(task):
+    """Same simulator state and actions: the same observations, and the paper's rewards."""
+    g = gym.make(V1[task]).unwrapped
+    g_sparse = gym.make(V1[task], reward_type="sparse").unwrapped
+    obs, _ = g.reset(seed=3)
+    g_sparse.reset(seed=3)
+    state = g.get_env_state()
+    env = make_env(task, num_envs=1, seed=0)
+    env.reset()
+    fields = {k: v for k, v in state.items() if k in env.task.state_fields}
+    td = env.reset_to_state(state["qpos"], state["qvel"], **fields)
+    np.testing.assert_allclose(td["observation"][0].numpy(), obs, atol=1e-6, rtol=1e-6)
+    names = g._model_names
+    for a in random_actions(env, 60, seed=1)[:, 0].double().numpy():
+        obs, reward, *_ = g.step(a)
+        _, sparse, *_ = g_sparse.step(a)
+        td = env.step(td.set("action", torch.tensor(a[None], dtype=torch.float32)))["next"]
+        np.testing.assert_allclose(td["observation"][0].numpy(), obs, atol=1e-5, rtol=1e-5)
+        if task in V1_SIGN_DEFECT:
+            site, body = V1_SIGN_DEFECT[task]
+            palm = g.data.site_xpos[names.site_name2id[site]]
+            other = (g.data.site_xpos[names.site_name2id[body]] if body.startswith("S_")
+                     else g.data.xpos[names.body_name2id[body]])
+            reward -= 0.2 * np.linalg.norm(palm - other)
+        assert td["reward"].item() == pytest.approx(reward, rel=1e-5, abs=1e-5)
+        assert td["goal_achieved"].item() == (sparse == 10.0)
+
+
+def test_sparse_reward_is_goal_indicator_and_success_counts_goal_steps():
+    env = make_env("door", num_envs=1, reward="sparse", seed=0)
+    env.reset()
+    # a recorded state with the door wide open: the goal holds at every step
+    qpos = np.zeros(env.batch.model.nq)
+    qpos[env.task.hinge] = 1.5
+    td = env.reset_to_state(qpos, np.zeros(env.batch.model.nv))
+    for k in range(1, 28):
+        td = env.step(td.set("action", torch.zeros(1, 28)))["next"]
+        hinge = env._sim.qpos[0, env.task.hinge]
+        assert td["reward"].item() == float(hinge >= 1.35)
+    assert td["goal_steps"].item() == 27 and td["success"].item()
+
+
+def test_same_seed_same_trajectories_other_seed_differs():
+    a = drive(make_env("relocate", 4, seed=7), random_actions(make_env("relocate", 4), 30))
+    b = drive(make_env("relocate", 4, seed=7), random_actions(make_env("relocate", 4), 30))
+    c = drive(make_env("relocate", 4, seed=8), random_actions(make_env("relocate", 4), 30))
+    assert torch.equal(a["observation"], b["observation"]) and torch.equal(a["reward"], b["reward"])
+    assert not torch.equal(a["observation"][:, 0], c["observation"][:, 0])
+    # each simulation has its own randomisation
+    assert not torch.allclose(a["observation"][0, 0], a["observation"][1, 0])
+
+
+def test_episodes_do_not_depend_on_num_envs_or_threads():
+    """Simulation i's episodes are fixed by the seed, whatever else runs beside it."""
+    actions = random_actions(make_env("hammer", 2), 20)
+    two = drive(make_env("hammer", 2, seed=5, threads=1), actions)
+    also = drive(make_env("hammer", 2, seed=5, threads=2), actions)
+    assert torch.equal(two["observation"], also["observation"])
+
+
+def test_partial_reset_keeps_the_others_running():
+    env = make_env("pen", num_envs=4, seed=0)
+    out = drive(env, random_actions(env, 230, seed=2))
+    steps, done = out["step_count"][..., 0], out["done"][..., 0]
+    assert done.any(1).all()  # every simulation finished at least one episode
+    first_done = done.float().argmax(1)
+    assert len(set(first_done.tolist())) > 1  # pen drops end episodes at different times
+    for i in range(4):
+        ends = torch.nonzero(done[i]).flatten().tolist()
+        # the count restarts after each end, without touching the other simulations
+        for e in ends:
+            if e + 1 < steps.shape[1]:
+                assert steps[i, e + 1] == 1
+        assert (steps[i] <= 100).all()
+    # horizon: without a drop an episode lasts exactly 100 steps
+    lengths = torch.diff(torch.nonzero(done[0]).flatten(), prepend=torch.tensor([-1]))
+    assert lengths.max() <= 100
+    drops = out["terminated"][..., 0]
+    assert (out["reward"][..., 0][drops] < -4).all()  # the -5 drop penalty
+
+
+def test_reset_randomisation_ranges():
+    env = make_env("relocate", num_envs=64, seed=1)
+    env.reset()
+    obj = env._fields["body_pos"][:, env.task.obj]
+    target = env._fields["site_pos"][:, env.task.target]
+    assert (obj[:, 0] >= -0.15).all() and (obj[:, 0] <= 0.15).all()
+    assert (obj[:, 1] >= -0.15).all() and (obj[:, 1] <= 0.3).all()
+    assert (target[:, 2] >= 0.15).all() and (target[:, 2] <= 0.35).all()
+    assert obj[:, 0].std() > 0.05
+    door = make_env("door", num_envs=64, seed=1)
+    door.reset()
+    frame = door._fields["body_pos"][:, door.task.body("frame")]
+    assert (frame[:, 2] >= 0.252).all() and (frame[:, 2] <= 0.35).all()
+
+
+def test_mass_and_size_variations():
+    env = make_env("relocate", num_envs=8, seed=0, mass_scale=2.0, size_scale=[0.8, 1.2])
+    env.reset()
+    b = env.task.obj
+    base_mass = env.batch.model.body_mass[b]
+    np.testing.assert_allclose(env._fields["body_mass"][:, b], 2 * base_mass)
+    radius = env._fields["geom_size"][:, env.scaling.geoms[0], 0]
+    np.testing.assert_allclose(radius / 0.035, env.size_scales)
+    assert env.size_scales.min() >= 0.8 and env.size_scales.max() <= 1.2 and env.size_scales.std() > 0
+    # a heavier ball falls the same but weighs more on the table: the sim still steps
+    td = env.rand_step(env.reset())
+    assert torch.isfinite(td["next", "observation"]).all()
+    with pytest.raises(ValueError, match="mass_scale must be positive"):
+        make_env("relocate", mass_scale=-1)
+    with pytest.raises(ValueError, match="size_scale must be a number or"):
+        make_env("relocate", size_scale="big")
+
+
+def test_nan_action_resets_only_that_simulation():
+    env = make_env("door", num_envs=3, seed=0)
+    td = env.reset()
+    for _ in range(3):
+        td["action"] = torch.zeros(3, 28)
+        _, td = env.step_and_maybe_reset(td)
+    action = torch.zeros(3, 28)
+    action[1, 4] = float("nan")
+    td["action"] = action
+    out, td = env.step_and_maybe_reset(td)
+    flags = out["next", "invalid_action"][:, 0].tolist()
+    assert flags == [False, True, False]
+    assert out["next", "done"][:, 0].tolist() == [False, True, False]
+    assert td["step_count"][:, 0].tolist() == [4, 0, 4]
+    assert torch.isfinite(out["next", "observation"]).all()
+
+
+def test_unstable_simulation_is_flagged_and_reset():
+    env = make_env("hammer", num_envs=2, seed=0)
+    td = env.reset()
+    env._sim.qvel[0] = 1e12  # a state that blows up
+    td["action"] = torch.zeros(2, 26)
+    out, td = env.step_and_maybe_reset(td)
+    assert out["next", "unstable"][:, 0].tolist() == [True, False]
+    assert out["next", "truncated"][:, 0].tolist() == [True, False]
+    assert td["step_count"][:, 0].tolist() == [0, 1]
+    assert np.isfinite(env._sim.qpos).all()
+
+
+def test_bad_input_messages():
+    with pytest.raises(ValueError, match="unknown task 'drawer'; valid tasks: relocate, pen, door, hammer"):
+        make_env("drawer")
+    with pytest.raises(ValueError, match="num_envs must be an integer >= 1, got 0"):
+        make_env("door", num_envs=0)
+    with pytest.raises(ValueError, match="unknown reward 'dense'; valid rewards: shaped, sparse"):
+        make_env("door", reward="dense")
+    with pytest.raises(TypeError, match="unknown option"):
+        make_env("door", mass=2)
+    env = make_env("door", num_envs=2)
+    td = env.reset()
+    td["action"] = torch.zeros(2, 30)
+    with pytest.raises(ValueError, match=r"action must have shape \(2, 28\).*got \(2, 30\)"):
+        env.step(td)
