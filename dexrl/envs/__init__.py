@@ -21,4 +21,4 @@ def make_env(task: str, num_envs: int = 1, reward: str = "shaped", seed: Optiona
     return AdroitEnv(task, num_envs=num_envs, reward=reward, seed=seed, **options)
 
 
-__all__ = ["make_env", "AdroitEnv", "TASKS", "REWARDS", "FRAME_SKIP"]
+__all__ = ["make_env", "check_task", "AdroitEnv", "TASKS", "REWARDS", "FRAME_SKIP"]

@@ -9,7 +9,15 @@ from tensordict.nn import InteractionType, TensorDictModule
 from torch import nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor
 
-__all__ = ["GaussianMLP", "make_actor"]
+__all__ = ["GaussianMLP", "make_actor", "check_sizes"]
+
+
+def check_sizes(path, file_obs: int, file_act: int, obs_dim: int | None, act_dim: int | None) -> None:
+    """Refuse a policy whose input or output size does not fit the task."""
+    if obs_dim is not None and int(obs_dim) != file_obs:
+        raise ValueError(f"policy {path} takes observations of size {file_obs}, the task gives {int(obs_dim)}")
+    if act_dim is not None and int(act_dim) != file_act:
+        raise ValueError(f"policy {path} outputs actions of size {file_act}, the task expects {int(act_dim)}")
 
 
 class GaussianMLP(nn.Module):

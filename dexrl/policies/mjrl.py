@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from dexrl._safe_pickle import NUMPY_GLOBALS, PickleLoadError, load_restricted, load_stream
-from dexrl.policies.gaussian_mlp import GaussianMLP
+from dexrl.policies.gaussian_mlp import GaussianMLP, check_sizes
 
 __all__ = ["MjrlPolicyArrays", "load_mjrl_policy", "read_mjrl_policy_arrays"]
 
@@ -302,14 +302,7 @@ def load_mjrl_policy(
     ``obs_dim`` / ``act_dim``, if given, must match the file's sizes (ValueError otherwise).
     """
     arrays = read_mjrl_policy_arrays(path)
-    if obs_dim is not None and int(obs_dim) != arrays.obs_dim:
-        raise ValueError(
-            f"policy {path} takes observations of size {arrays.obs_dim}, the task gives {int(obs_dim)}"
-        )
-    if act_dim is not None and int(act_dim) != arrays.act_dim:
-        raise ValueError(
-            f"policy {path} outputs actions of size {arrays.act_dim}, the task expects {int(act_dim)}"
-        )
+    check_sizes(path, arrays.obs_dim, arrays.act_dim, obs_dim, act_dim)
     net = GaussianMLP(
         arrays.obs_dim,
         arrays.act_dim,

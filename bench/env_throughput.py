@@ -1,0 +1,526 @@
+"""Env steps per second on one ADROIT task: dexrl against the physical limit and its peers.
+
+One run measures, side by side, with the same (32, 32) tanh MLP policy (random
+init, tanh on the output so actions lie in [-1, 1]):
+
+  (a)  limit:    bare ``mujoco.rollout.Rollout(nthread=os.cpu_count())`` replaying,
+                 open loop, the policy's own actions recorded on dexrl's env
+                 (same per-simulation models, same initial states; the replay
+                 is checked to reproduce dexrl's states); env steps = mj_steps / 5
+  (a') batch:    the same replay as a Python loop of ``Batch.step(nstep=5)`` on
+                 dexrl's own Batch (its bound fields), no observation, reward or
+                 torch: what the per-step thread-pool dispatch costs
+  (b)  dexrl:    ``make_env(task, num_envs=N)`` driven by torchrl's ``Collector``,
+                 frames_per_batch = N * 200
+  (c)  gym loop: ``gymnasium.make("AdroitHandDoor-v1")``, one obs at a time, numpy policy
+  (d)  GymEnv:   torchrl ``GymEnv("AdroitHandDoor-v1")`` and ``Collector``, frames_per_batch 200
+  (e)  async:    gymnasium ``AsyncVectorEnv``, one worker process per core, each
+                 worker stepping k envs (k = 1: the plain one-env-per-process
+                 vector env; k > 1: each worker's env is a SyncVectorEnv of k),
+                 numpy policy over the whole batch in the main process
+
+Each configuration is built, warmed up, then timed ``--repeats`` times for
+``--seconds`` each; the table reports the median (construction excluded).
+Torch runs on one thread so that MuJoCo's threads get the cores.
+
+    .venv/bin/python bench/env_throughput.py --task door --out docs/benchmarks.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import os
+import platform
+import pstats
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+FRAME_SKIP = 5
+HORIZON = 200
+GYM_IDS = {"door": "AdroitHandDoor-v1", "hammer": "AdroitHandHammer-v1",
+           "pen": "AdroitHandPen-v1", "relocate": "AdroitHandRelocate-v1"}
+BEGIN, END = "<!-- env_throughput:begin -->", "<!-- env_throughput:end -->"
+
+
+# -- policy -------------------------------------------------------------------
+def make_net(obs_dim: int, act_dim: int, seed: int) -> nn.Module:
+    """(32, 32) tanh MLP, random init, tanh on the output: actions in [-1, 1]."""
+    from torchrl.modules import MLP
+
+    torch.manual_seed(seed)
+    net = MLP(in_features=obs_dim, out_features=act_dim, num_cells=[32, 32],
+              activation_class=nn.Tanh, activate_last_layer=True)
+    return net.requires_grad_(False).eval()
+
+
+class Float32(nn.Module):
+    """Gymnasium's ADROIT observations are float64; the policy is float32."""
+
+    def __init__(self, net: nn.Module):
+        super().__init__()
+        self.net = net
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs.to(torch.float32))
+
+
+def td_policy(net: nn.Module, cast: bool = False):
+    from tensordict.nn import TensorDictModule
+
+    return TensorDictModule(Float32(net) if cast else net, in_keys=["observation"], out_keys=["action"])
+
+
+class NumpyPolicy:
+    """The same network in numpy (float32), for one observation or a batch."""
+
+    def __init__(self, net: nn.Module):
+        layers = [m for m in net.modules() if isinstance(m, nn.Linear)]
+        self.params = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in layers]
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32)
+        for w, b in self.params:
+            x = np.tanh(x @ w + b)
+        return x
+
+
+# -- timing -------------------------------------------------------------------
+def measure(chunk: Callable[[], int], seconds: float, repeats: int, warmup: float) -> list[float]:
+    """Env steps per second of repeated calls to chunk (which returns its env steps)."""
+    t0 = time.perf_counter()
+    chunk()
+    while time.perf_counter() - t0 < warmup:
+        chunk()
+    rates = []
+    for _ in range(repeats):
+        steps, t0 = 0, time.perf_counter()
+        while True:
+            steps += chunk()
+            elapsed = time.perf_counter() - t0
+            if elapsed >= seconds:
+                break
+        rates.append(steps / elapsed)
+    return rates
+
+
+# -- (a) limit and (a') bare Batch --------------------------------------------
+class Replay:
+    """The policy's actions on dexrl's env, recorded for an open-loop replay."""
+
+    def __init__(self, task: str, nbatch: int, net: nn.Module, seed: int):
+        import mujoco
+        from torchrl.envs.utils import step_mdp
+
+        from dexrl.envs import make_env
+
+        env = make_env(task, num_envs=nbatch, reward="shaped", seed=seed)
+        policy = td_policy(net)
+        td = env.reset()
+        self.env = env
+        self.rows = env.batch.state.copy()  # mjSTATE_INTEGRATION rows after the reset
+        self.models = [env.batch.get_model(i) for i in range(nbatch)]
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.spec = spec
+        init, warm = [], []
+        for i, m in enumerate(self.models):
+            d = env.batch.get_data(i)
+            s = np.empty(mujoco.mj_stateSize(m, spec))
+            mujoco.mj_getState(m, d, s, spec)
+            init.append(s)
+            warm.append(d.qacc_warmstart.copy())
+        self.init, self.warm = np.stack(init), np.stack(warm)
+        actions = []
+        with torch.no_grad():
+            for _ in range(HORIZON):
+                td = env.step(policy(td))
+                actions.append(td["action"].numpy().astype(np.float64))
+                td = step_mdp(td)
+        self.final_qpos = env._sim.qpos.copy()
+        a = np.clip(np.stack(actions, 1), -1.0, 1.0)  # (nbatch, HORIZON, nu)
+        self.ctrl_env = env._act_mid + a * env._act_rng  # per env step
+        self.ctrl = np.repeat(self.ctrl_env, FRAME_SKIP, axis=1)  # per mj_step
+        self.action_stats = (float(a.mean()), float(a.std()), float(np.abs(a).mean()))
+
+
+def rollout_chunk(replay: Replay, nthread: int):
+    import mujoco
+    from mujoco import rollout
+
+    nbatch, nstep = replay.ctrl.shape[:2]
+    m0 = replay.models[0]
+    runner = rollout.Rollout(nthread=nthread)
+    datas = [mujoco.MjData(m0) for _ in range(max(nthread, 1))]
+    state = np.empty((nbatch, nstep, mujoco.mj_stateSize(m0, replay.spec)))
+    sensor = np.empty((nbatch, nstep, m0.nsensordata))
+
+    def chunk() -> int:
+        runner.rollout(replay.models, datas, replay.init, replay.ctrl, initial_warmstart=replay.warm,
+                       state=state, sensordata=sensor)
+        return nbatch * nstep // FRAME_SKIP
+
+    chunk()
+    d = mujoco.MjData(m0)
+    qpos = []
+    for i in range(nbatch):
+        mujoco.mj_setState(replay.models[i], d, state[i, -1], replay.spec)
+        qpos.append(d.qpos.copy())
+    err = float(np.abs(np.stack(qpos) - replay.final_qpos).max())
+    return chunk, runner.close, err
+
+
+def batch_chunk(replay: Replay):
+    b = replay.env.batch
+    ctrl = b.bind("ctrl")
+    nbatch = b.nsim
+
+    def chunk() -> int:
+        b.state[:] = replay.rows
+        for t in range(HORIZON):
+            ctrl[:] = replay.ctrl_env[:, t]
+            b.step(nstep=FRAME_SKIP)
+        return nbatch * HORIZON
+
+    chunk()
+    err = float(np.abs(replay.env._sim.qpos - replay.final_qpos).max())
+    return chunk, err
+
+
+# -- (b) dexrl + Collector, (d) GymEnv + Collector ----------------------------
+def collector_chunk(env, policy, frames_per_batch: int):
+    from torchrl.collectors import Collector
+
+    collector = Collector(env, policy, frames_per_batch=frames_per_batch, total_frames=-1)
+    it = iter(collector)
+
+    def chunk() -> int:
+        return next(it).numel()
+
+    return chunk, collector.shutdown
+
+
+# -- (c) gymnasium loop, (e) AsyncVectorEnv -----------------------------------
+def gym_make(gym_id: str):
+    import gymnasium_robotics
+
+    gym.register_envs(gymnasium_robotics)
+    return gym.make(gym_id)
+
+
+def gym_loop_chunk(gym_id: str, policy: NumpyPolicy, seed: int):
+    env = gym_make(gym_id)
+    obs = [env.reset(seed=seed)[0]]
+
+    def chunk() -> int:
+        o = obs[0]
+        for _ in range(HORIZON):
+            o, _, terminated, truncated, _ = env.step(policy(o))
+            if terminated or truncated:
+                o, _ = env.reset()
+        obs[0] = o
+        return HORIZON
+
+    return chunk, env.close
+
+
+class Grouped(gym.Env):
+    """k envs of one worker as one gymnasium env: a SyncVectorEnv of k, same-step autoreset.
+
+    Its (k, ...) outputs pass through AsyncVectorEnv (autoreset disabled there:
+    the inner vector env resets its own finished envs).
+    """
+
+    def __init__(self, gym_id: str, k: int):
+        from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+        self.vec = SyncVectorEnv([lambda: gym_make(gym_id) for _ in range(k)],
+                                 autoreset_mode=AutoresetMode.SAME_STEP)
+        self.observation_space = self.vec.observation_space
+        self.action_space = self.vec.action_space
+
+    def reset(self, *, seed=None, options=None):
+        return self.vec.reset(seed=seed, options=options)
+
+    def step(self, action):
+        return self.vec.step(action)
+
+    def close(self):
+        self.vec.close()
+
+
+def async_chunk(gym_id: str, workers: int, k: int, policy: NumpyPolicy, seed: int):
+    from gymnasium.vector import AsyncVectorEnv, AutoresetMode
+
+    if k == 1:
+        env = AsyncVectorEnv([lambda: gym_make(gym_id) for _ in range(workers)], copy=False,
+                             autoreset_mode=AutoresetMode.SAME_STEP)
+    else:
+        env = AsyncVectorEnv([lambda: Grouped(gym_id, k) for _ in range(workers)], copy=False,
+                             autoreset_mode=AutoresetMode.DISABLED)
+    n = workers * k
+    obs0, _ = env.reset(seed=seed)
+    obs = [obs0]
+
+    def chunk() -> int:
+        o = obs[0]
+        for _ in range(HORIZON):
+            a = policy(o.reshape(n, -1))
+            o, _, _, _, _ = env.step(a.reshape(o.shape[:-1] + (-1,)))
+        obs[0] = o
+        return n * HORIZON
+
+    return chunk, env.close
+
+
+# -- report -------------------------------------------------------------------
+def machine() -> dict:
+    import mujoco
+    import tensordict
+    import torchrl
+
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    versions = {"python": platform.python_version(), "mujoco": mujoco.__version__, "torch": torch.__version__,
+                "torchrl": torchrl.__version__, "tensordict": tensordict.__version__, "numpy": np.__version__}
+    try:
+        import gymnasium
+        import gymnasium_robotics
+        versions.update(gymnasium=gymnasium.__version__, gymnasium_robotics=gymnasium_robotics.__version__)
+    except ImportError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), "versions": versions}
+
+
+def table(rows: list[dict], limit: float) -> str:
+    out = ["| | configuration | envs | steps/s (median) | repeats | / limit |",
+           "|---|---|---:|---:|---|---:|"]
+    for r in rows:
+        reps = ", ".join(f"{x:,.0f}" for x in r["rates"])
+        out.append(f"| {r['id']} | {r['name']} | {r['num_envs']} | {r['median']:,.0f} | {reps} | "
+                   f"{r['median'] / limit:.2f} |")
+    return "\n".join(out)
+
+
+def ratios(rows: list[dict]) -> dict:
+    pick = lambda ident: [r for r in rows if r["id"] == ident]  # noqa: E731
+    best = lambda rs: max(rs, key=lambda r: r["median"]) if rs else None  # noqa: E731
+    a, b, e = best(pick("a")), best(pick("b")), best(pick("e"))
+    out = {}
+    if a and b:
+        out["b_best/a_best"] = {"value": b["median"] / a["median"], "b": b["num_envs"], "a": a["num_envs"]}
+        same = [r for r in pick("a") if r["num_envs"] == b["num_envs"]]
+        if same:
+            out["b_best/a_same_n"] = {"value": b["median"] / same[0]["median"], "n": b["num_envs"]}
+    if b and e:
+        out["b_best/e_best"] = {"value": b["median"] / e["median"], "b": b["num_envs"], "e": e["num_envs"]}
+    return out
+
+
+def ratio_text(rs: dict) -> str:
+    lines = []
+    if "b_best/a_best" in rs:
+        r = rs["b_best/a_best"]
+        lines.append(f"- (b) best (N={r['b']}) / (a) best (nbatch={r['a']}): **{r['value']:.2f}** (target >= 0.90)")
+    if "b_best/a_same_n" in rs:
+        r = rs["b_best/a_same_n"]
+        lines.append(f"- (b) / (a) at the same N={r['n']}: {r['value']:.2f}")
+    if "b_best/e_best" in rs:
+        r = rs["b_best/e_best"]
+        lines.append(f"- (b) best (N={r['b']}) / (e) best ({r['e']} envs): **{r['value']:.2f}** (target > 1)")
+    return "\n".join(lines)
+
+
+def write_markdown(path: Path, section: str) -> None:
+    block = f"{BEGIN}\n{section}\n{END}"
+    if path.exists():
+        text = path.read_text()
+        if BEGIN in text and END in text:
+            head, rest = text.split(BEGIN, 1)
+            tail = rest.split(END, 1)[1]
+            path.write_text(head + block + tail)
+            return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(f"# Benchmarks\n\n{block}\n")
+
+
+def profile_dexrl(task: str, num_envs: int, net: nn.Module, seconds: float, seed: int) -> str:
+    """cProfile of (b): where the time goes around MuJoCo's step."""
+    from dexrl.envs import make_env
+
+    env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed)
+    chunk, close = collector_chunk(env, td_policy(net), num_envs * HORIZON)
+    chunk()
+    prof = cProfile.Profile()
+    steps, t0 = 0, time.perf_counter()
+    prof.enable()
+    while time.perf_counter() - t0 < seconds:
+        steps += chunk()
+    prof.disable()
+    elapsed = time.perf_counter() - t0
+    close()
+    s = io.StringIO()
+    st = pstats.Stats(prof, stream=s)
+    s.write(f"(b) N={num_envs} under cProfile: {steps / elapsed:,.0f} steps/s, {steps} steps in {elapsed:.1f} s\n")
+    st.sort_stats("tottime").print_stats(25)
+    st.sort_stats("cumulative").print_stats(40)
+    return s.getvalue()
+
+
+# -- main -----------------------------------------------------------------------
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--task", default="door", choices=sorted(GYM_IDS))
+    p.add_argument("--seconds", type=float, default=10.0, help="seconds per measurement")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--warmup", type=float, default=2.0, help="seconds of warm-up per configuration")
+    p.add_argument("--num-envs", type=int, nargs="+", default=[1, 8, 32, 64], help="(b) dexrl num_envs")
+    p.add_argument("--limit-nbatch", type=int, nargs="+", default=[64, 128], help="(a) Rollout nbatch")
+    p.add_argument("--batch-nbatch", type=int, nargs="*", default=[64], help="(a') bare Batch.step nbatch")
+    p.add_argument("--async-per-worker", type=int, nargs="*", default=[1, 8, 16],
+                   help="(e) envs per worker; workers = os.cpu_count()")
+    p.add_argument("--skip", nargs="*", default=[], choices=["a", "a'", "b", "c", "d", "e"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", help="a .md file (section between markers, rest kept) or a .json file")
+    p.add_argument("--profile", type=int, metavar="N", help="also cProfile (b) at num_envs N and print it")
+    args = p.parse_args(argv)
+
+    warnings.filterwarnings("ignore", message=".*reproducibility.*")
+    torch.set_num_threads(1)
+    from dexrl.envs import make_env
+
+    cores = os.cpu_count() or 1
+    gym_id = GYM_IDS[args.task]
+    probe = make_env(args.task, num_envs=1)
+    obs_dim, act_dim = probe.observation_spec["observation"].shape[-1], probe.action_spec.shape[-1]
+    del probe
+    net = make_net(obs_dim, act_dim, args.seed)
+    np_policy = NumpyPolicy(net)
+    info = machine()
+    info["loadavg_start"] = os.getloadavg()
+    info["command"] = " ".join([".venv/bin/python", "bench/env_throughput.py"] + (argv or sys.argv[1:]))
+    rows: list[dict] = []
+    notes: list[str] = []
+
+    def record(ident, name, n, rates):
+        row = {"id": ident, "name": name, "num_envs": n, "rates": rates, "median": statistics.median(rates)}
+        rows.append(row)
+        print(f"  {ident:3s} {name:58s} {n:4d}  {row['median']:10,.0f} steps/s  "
+              f"[{', '.join(f'{x:,.0f}' for x in rates)}]", flush=True)
+
+    run = lambda chunk: measure(chunk, args.seconds, args.repeats, args.warmup)  # noqa: E731
+
+    print(f"{info['cpu']}, {cores} cores, load {info['loadavg_start']}", flush=True)
+    for nb in sorted(set(args.limit_nbatch) | set(args.batch_nbatch)):
+        replay = Replay(args.task, nb, net, args.seed)
+        mean, std, mag = replay.action_stats
+        notes.append(f"policy actions (nbatch {nb}, {HORIZON} steps): mean {mean:+.3f}, std {std:.3f}, "
+                     f"mean |a| {mag:.3f}")
+        if "a" not in args.skip and nb in args.limit_nbatch:
+            chunk, close, err = rollout_chunk(replay, cores)
+            notes.append(f"(a) nbatch {nb}: replay reproduces dexrl's final qpos to {err:.1e}")
+            record("a", f"mujoco.rollout.Rollout(nthread={cores}), open-loop replay", nb, run(chunk))
+            close()
+        if "a'" not in args.skip and nb in args.batch_nbatch:
+            chunk, err = batch_chunk(replay)
+            notes.append(f"(a') nbatch {nb}: Batch.step replay reproduces dexrl's final qpos to {err:.1e}")
+            record("a'", "dexrl's mujoco.batch.Batch, Python loop of step(nstep=5)", nb, run(chunk))
+        del replay
+
+    if "b" not in args.skip:
+        for n in args.num_envs:
+            env = make_env(args.task, num_envs=n, reward="shaped", seed=args.seed)
+            chunk, close = collector_chunk(env, td_policy(net), n * HORIZON)
+            record("b", f"dexrl make_env + Collector (frames_per_batch {n}x{HORIZON})", n, run(chunk))
+            close()
+
+    if "c" not in args.skip:
+        chunk, close = gym_loop_chunk(gym_id, np_policy, args.seed)
+        record("c", f"gymnasium.make('{gym_id}'), Python loop, numpy policy", 1, run(chunk))
+        close()
+
+    if "d" not in args.skip:
+        from torchrl.envs import GymEnv
+
+        gym_make(gym_id)  # registers the ids
+        env = GymEnv(gym_id)
+        chunk, close = collector_chunk(env, td_policy(net, cast=True), HORIZON)
+        record("d", f"torchrl GymEnv('{gym_id}') + Collector (frames_per_batch {HORIZON})", 1, run(chunk))
+        close()
+
+    if "e" not in args.skip:
+        for k in args.async_per_worker:
+            chunk, close = async_chunk(gym_id, cores, k, np_policy, args.seed)
+            what = "1 env each" if k == 1 else f"SyncVectorEnv of {k} each"
+            record("e", f"AsyncVectorEnv, {cores} worker processes x {what}, numpy policy", cores * k, run(chunk))
+            close()
+
+    info["loadavg_end"] = os.getloadavg()
+    limits = [r["median"] for r in rows if r["id"] == "a"]
+    limit = max(limits) if limits else max(r["median"] for r in rows)
+    rs = ratios(rows)
+    md = table(rows, limit)
+    print()
+    print(md)
+    print()
+    print(ratio_text(rs))
+    for n in notes:
+        print(f"note: {n}")
+    print(f"load average: start {info['loadavg_start']}, end {info['loadavg_end']}")
+
+    prof_text = None
+    if args.profile:
+        prof_text = profile_dexrl(args.task, args.profile, net, args.seconds, args.seed)
+        print(prof_text)
+
+    if args.out:
+        out = Path(args.out)
+        if out.suffix == ".json":
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps({"machine": info, "rows": rows, "ratios": rs, "notes": notes,
+                                       "profile": prof_text}, indent=2))
+        else:
+            v = info["versions"]
+            section = "\n".join([
+                f"## Env throughput: {args.task} (`bench/env_throughput.py`)",
+                "",
+                f"Machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; "
+                + ", ".join(f"{k} {x}" for k, x in v.items()) + ".",
+                f"Load average at start {tuple(round(x, 2) for x in info['loadavg_start'])}, "
+                f"at end {tuple(round(x, 2) for x in info['loadavg_end'])}.",
+                "",
+                f"Command: `{info['command']}`",
+                "",
+                f"Env steps per second, median of {args.repeats} x {args.seconds:g} s after "
+                f"{args.warmup:g} s warm-up; one env step = {FRAME_SKIP} mj_steps; "
+                "`/ limit` is relative to the best (a).",
+                "",
+                md,
+                "",
+                ratio_text(rs),
+                "",
+                *[f"- {n}" for n in notes],
+            ])
+            write_markdown(out, section)
+        print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Command-line entry points: each composes a Hydra config and hands it to plain Python."""

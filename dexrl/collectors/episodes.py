@@ -1,0 +1,95 @@
+"""Whole-episode sampling from the batched env through torchrl's Collector.
+
+Every Collector batch starts from a fresh reset of all num_envs simulations and
+runs one horizon, so each row holds one complete episode from its first step
+(an episode that ends early, like a dropped pen, is followed by the start of
+another, which is masked out). Nothing carries over between batches: the
+sampler's only state is the env's and torch's generators, which makes a
+resumed run continue exactly.
+"""
+
+import math
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType
+
+from ..envs import AdroitEnv
+
+
+@dataclass(frozen=True)
+class EpisodeStats:
+    """Per-episode results read from the step outputs: no second pass over the sim."""
+
+    success: torch.Tensor  # bool (E,)
+    returns: torch.Tensor  # float (E,)
+    lengths: torch.Tensor  # int (E,)
+    goal_steps: torch.Tensor  # int (E,)
+
+    @property
+    def success_rate(self) -> float:
+        return self.success.float().mean().item()
+
+    @property
+    def mean_return(self) -> float:
+        return self.returns.mean().item()
+
+    def as_records(self) -> list[dict]:
+        return [
+            {"episode": i, "success": bool(s), "return": float(r), "length": int(n), "goal_steps": int(g)}
+            for i, (s, r, n, g) in enumerate(zip(self.success, self.returns, self.lengths, self.goal_steps))
+        ]
+
+
+def first_episode_mask(done: torch.Tensor) -> torch.Tensor:
+    """(E, T) bool: steps up to and including each row's first done."""
+    before = torch.cumsum(done.long(), dim=1) - done.long()
+    return before == 0
+
+
+def episode_stats(batch: TensorDictBase) -> EpisodeStats:
+    """Stats of the (E, T) episodes in batch, which carries a "mask" of valid steps."""
+    mask = batch["mask"]
+    nxt = batch["next"]
+    last = mask.sum(1) - 1
+    rows = torch.arange(mask.shape[0])
+    return EpisodeStats(
+        success=nxt["success"][rows, last, 0],
+        returns=(nxt["reward"][..., 0] * mask).sum(1),
+        lengths=last + 1,
+        goal_steps=nxt["goal_steps"][rows, last, 0],
+    )
+
+
+class EpisodeSampler:
+    """Exactly `episodes` complete episodes per call, in ceil(episodes / num_envs) rounds."""
+
+    def __init__(self, env: AdroitEnv, policy, episodes: int,
+                 exploration: ExplorationType = ExplorationType.RANDOM):
+        if episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {episodes}")
+        self.env, self.episodes = env, episodes
+        self.rounds = math.ceil(episodes / env.num_envs)
+        self.collector = Collector(
+            env, policy, frames_per_batch=env.num_envs * env.horizon, total_frames=-1,
+            reset_at_each_iter=True, exploration_type=exploration, track_traj_ids=False,
+            auto_register_policy_transforms=False,
+        )
+        self._batches = iter(self.collector)
+
+    @property
+    def env_steps_per_call(self) -> int:
+        """Simulated steps per call, padding after early ends included."""
+        return self.rounds * self.env.num_envs * self.env.horizon
+
+    def sample(self) -> TensorDictBase:
+        """A (episodes, horizon) TensorDict with a "mask" of the episodes' steps."""
+        rounds = [next(self._batches) for _ in range(self.rounds)]
+        batch = torch.cat(rounds, 0)[: self.episodes]
+        batch["mask"] = first_episode_mask(batch["next", "done"][..., 0])
+        return batch
+
+    def shutdown(self) -> None:
+        self.collector.shutdown()

@@ -1,0 +1,19 @@
+"""Roll a policy out for a number of fresh, seeded episodes and score them."""
+
+import torch
+from torchrl.envs.utils import ExplorationType
+
+from .collectors import EpisodeSampler, EpisodeStats, episode_stats
+from .envs import AdroitEnv
+from .policies import GaussianMLP, make_actor
+
+
+def evaluate(env: AdroitEnv, net: GaussianMLP, episodes: int, stochastic: bool = False) -> EpisodeStats:
+    """Episode stats of `episodes` episodes of net (mean action unless stochastic)."""
+    mode = ExplorationType.RANDOM if stochastic else ExplorationType.DETERMINISTIC
+    sampler = EpisodeSampler(env, make_actor(net), episodes, exploration=mode)
+    try:
+        with torch.no_grad():
+            return episode_stats(sampler.sample())
+    finally:
+        sampler.shutdown()

@@ -1,0 +1,48 @@
+"""Policy files: dexrl's own (torch zip, weights only) and the released mjrl pickles."""
+
+import zipfile
+from pathlib import Path
+
+import torch
+
+from .gaussian_mlp import GaussianMLP, check_sizes
+from .mjrl import load_mjrl_policy
+
+FORMAT = "dexrl-policy/1"
+
+
+def policy_record(net: GaussianMLP) -> dict:
+    """What a checkpoint stores to rebuild the policy: sizes and tensors only."""
+    return {"format": FORMAT, "obs_dim": net.obs_dim, "act_dim": net.act_dim,
+            "hidden_sizes": list(net.hidden_sizes), "min_log_std": net.min_log_std,
+            "state_dict": net.state_dict()}
+
+
+def policy_from_record(record: dict, path="policy") -> GaussianMLP:
+    if not isinstance(record, dict) or record.get("format") != FORMAT:
+        raise ValueError(f"{path} is not a dexrl policy (expected format {FORMAT!r})")
+    net = GaussianMLP(record["obs_dim"], record["act_dim"], record["hidden_sizes"], min_log_std=record["min_log_std"])
+    net.load_state_dict(record["state_dict"])
+    return net
+
+
+def save_policy(net: GaussianMLP, path) -> None:
+    torch.save(policy_record(net), path)
+
+
+def load_policy(path, obs_dim: int | None = None, act_dim: int | None = None) -> GaussianMLP:
+    """A dexrl policy file, a dexrl run checkpoint (its policy) or an mjrl policy pickle."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"policy file {path} does not exist")
+    if not zipfile.is_zipfile(path):
+        return load_mjrl_policy(path, obs_dim, act_dim)
+    try:
+        record = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # a damaged zip: torch's own message, with the file's name
+        raise ValueError(f"policy file {path} is damaged or not a torch file: {e}") from None
+    if isinstance(record, dict) and "policy" in record:  # a run checkpoint
+        record = record["policy"]
+    net = policy_from_record(record, path)
+    check_sizes(path, net.obs_dim, net.act_dim, obs_dim, act_dim)
+    return net
