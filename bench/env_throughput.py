@@ -238,7 +238,9 @@ class Grouped(gym.Env):
     """k envs of one worker as one gymnasium env: a SyncVectorEnv of k, same-step autoreset.
 
     Its (k, ...) outputs pass through AsyncVectorEnv (autoreset disabled there:
-    the inner vector env resets its own finished envs).
+    the inner vector env resets its own finished envs). AsyncVectorEnv cannot
+    merge per-worker arrays into its info dict, so the infos (door: success) are
+    dropped: a small saving the one-env-per-worker configuration does not get.
     """
 
     def __init__(self, gym_id: str, k: int):
@@ -250,10 +252,11 @@ class Grouped(gym.Env):
         self.action_space = self.vec.action_space
 
     def reset(self, *, seed=None, options=None):
-        return self.vec.reset(seed=seed, options=options)
+        return self.vec.reset(seed=seed, options=options)[0], {}
 
     def step(self, action):
-        return self.vec.step(action)
+        obs, reward, terminated, truncated, _ = self.vec.step(action)
+        return obs, reward, terminated, truncated, {}
 
     def close(self):
         self.vec.close()

@@ -5,8 +5,8 @@ wrong type fails before any work. The experiment and tools take these plain
 dataclasses, so they run from Python without Hydra.
 """
 
-from dataclasses import dataclass, field
-from typing import Any, Optional
+from dataclasses import dataclass
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 
@@ -34,7 +34,7 @@ class ReplayConfig:
 
     task: str = "door"
     path: str = "???"
-    skip: int = 30  # leading steps left out of the returns (the recordings start before init_state_dict)
+    skip: int = 0  # leading steps left out of both returns (recordings start before init_state_dict)
 
 
 def register_configs() -> None:

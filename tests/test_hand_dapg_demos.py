@@ -4,18 +4,13 @@ from __future__ import annotations
 
 import os
 import pickle
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from dexrl.demos.hand_dapg import load_hand_dapg_demos
+from shared_data import DOOR_DEMOS, needs_shared
 
-SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
-DOOR_DEMOS = SHARED / "demos" / "hand_dapg" / "door-v0_demos.pickle"
-needs_shared = pytest.mark.skipif(
-    not DOOR_DEMOS.is_file(), reason=f"{DOOR_DEMOS} not found (set DEXRL_SHARED)"
-)
 
 # From SOURCE.md.
 DOOR_LENGTHS = [300, 300, 300, 300, 300, 293, 284, 265, 265, 291, 247, 236, 271,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import pickle
 from pathlib import Path
 
@@ -15,13 +14,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from dexrl.demos.hand_dapg import load_hand_dapg_demos
 from dexrl.policies.gaussian_mlp import GaussianMLP, make_actor
 from dexrl.policies.mjrl import load_mjrl_policy, read_mjrl_policy_arrays
+from shared_data import HAND_DAPG, needs_shared
 
-SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
-HAND_DAPG = SHARED / "demos" / "hand_dapg"
-needs_shared = pytest.mark.skipif(
-    not (HAND_DAPG / "policies").is_dir(),
-    reason=f"hand_dapg policies not found under {HAND_DAPG} (set DEXRL_SHARED)",
-)
 
 # SOURCE.md's table: layer sizes and parameter count d (weights + biases + log_std).
 POLICIES = {

@@ -1,0 +1,14 @@
+# dexrl-demos replay: replay recorded demos in the env (schema: dexrl.config.ReplayConfig)
+defaults:
+  - replay_schema
+  - _self_
+
+task: door
+path: ???
+skip: 0
+
+hydra:
+  run:
+    dir: outputs/demos/replay/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

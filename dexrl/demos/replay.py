@@ -1,0 +1,49 @@
+"""Replay recorded demonstrations' actions from their initial states.
+
+How a user checks that a data set matches this environment: if the replayed
+returns equal the recorded ones, the demos were recorded in (a simulation equal
+to) this env, with this reward.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..envs import make_env
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    recorded: np.ndarray  # (D,) recorded returns
+    replayed: np.ndarray  # (D,) returns of the replayed actions
+
+    @property
+    def ratios(self) -> np.ndarray:
+        return self.replayed / self.recorded
+
+    @property
+    def median_ratio(self) -> float:
+        return float(np.median(self.ratios))
+
+
+def replay_demos(task: str, demos: list[dict], skip: int = 0) -> ReplayResult:
+    """All demos at once, one simulation each; returns summed from step `skip` on."""
+    env = make_env(task, num_envs=len(demos), reward="shaped", seed=0)
+    env.reset()
+    lengths = np.array([len(d["actions"]) for d in demos])
+    states = [d["init_state_dict"] for d in demos]
+    fields = {k: np.stack([s[k] for s in states]) for k in states[0] if k in env.task.state_fields}
+    td = env.reset_to_state(np.stack([s["qpos"] for s in states]), np.stack([s["qvel"] for s in states]), **fields)
+    actions = np.zeros((lengths.max(), len(demos), env.task.act_dim), np.float32)
+    for i, d in enumerate(demos):
+        actions[: lengths[i], i] = d["actions"]
+    rewards = np.zeros((lengths.max(), len(demos)))
+    for t in range(lengths.max()):  # stepped past the horizon: a demo runs to its own length
+        td = env.step(td.set("action", torch.from_numpy(actions[t])))["next"]
+        rewards[t] = td["reward"][:, 0].numpy()
+    steps = np.arange(lengths.max())[:, None]
+    keep = (steps >= skip) & (steps < lengths[None])
+    replayed = (rewards * keep).sum(0)
+    recorded = np.array([np.asarray(d["rewards"])[skip:].sum() for d in demos])
+    return ReplayResult(recorded, replayed)

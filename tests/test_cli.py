@@ -1,0 +1,87 @@
+"""The command-line tools, run as a user runs them, against the released experts and demos."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from shared_data import DOOR_DEMOS, expert, needs_shared
+
+from dexrl.envs import make_env
+from dexrl.evaluation import evaluate
+from dexrl.policies import load_policy
+
+
+def run(module, *args, cwd):
+    return subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=600)
+
+
+@needs_shared
+def test_eval_door_expert_succeeds_and_writes_episodes(tmp_path):
+    p = run("dexrl.cli.eval", "task=door", f"policy={expert('door')}", "episodes=100", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    last = p.stdout.strip().splitlines()[-1]
+    assert last.startswith("success_rate=")
+    assert float(last.split("=")[1]) >= 0.95
+    (results,) = tmp_path.glob("outputs/eval/door/*/episodes.json")
+    data = json.loads(results.read_text())
+    assert len(data["per_episode"]) == 100
+    assert data["success_rate"] == pytest.approx(float(last.split("=")[1]), abs=1e-4)
+    assert all(e["success"] == (e["goal_steps"] > 25) for e in data["per_episode"])
+
+
+@needs_shared
+@pytest.mark.parametrize("task,episodes,floor", [("hammer", 100, 0.95), ("relocate", 100, 0.95), ("pen", 400, 0.75)])
+def test_released_experts_succeed(task, episodes, floor):
+    """The paper's experts on this env. Pen's expert succeeds on about 80 %: Gymnasium-Robotics v1
+    gives 0.80 over 400 episodes, this env 0.81 over 800 (docs/results.md)."""
+    env = make_env(task, num_envs=100, seed=1)
+    net = load_policy(expert(task), env.task.obs_dim, env.task.act_dim)
+    assert evaluate(env, net, episodes).success_rate >= floor
+
+
+@needs_shared
+def test_replaying_the_human_door_demos_matches_their_returns(tmp_path):
+    p = run("dexrl.cli.demos", "replay", "task=door", f"path={DOOR_DEMOS}", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.strip().splitlines()
+    assert len(lines) == 1 + 25 + 1
+    median = float(lines[-1].split("=")[1])
+    assert abs(median - 1) < 0.03
+    demo11 = lines[1 + 11].split()
+    assert float(demo11[1]) == pytest.approx(1476.2, abs=0.1) and float(demo11[2]) == pytest.approx(1476.4, abs=0.5)
+
+
+@needs_shared
+def test_eval_refuses_bad_policies_clearly(tmp_path):
+    missing = run("dexrl.cli.eval", "task=door", "policy=nope.pickle", cwd=tmp_path)
+    assert missing.returncode == 2 and "dexrl-eval: error: policy file nope.pickle does not exist" in missing.stderr
+    truncated = tmp_path / "truncated.pickle"
+    truncated.write_bytes(expert("door").read_bytes()[:1000])
+    p = run("dexrl.cli.eval", "task=door", f"policy={truncated}", cwd=tmp_path)
+    assert p.returncode == 2 and "truncated.pickle" in p.stderr and "Traceback" not in p.stderr
+    wrong = run("dexrl.cli.eval", "task=pen", f"policy={expert('door')}", cwd=tmp_path)
+    assert wrong.returncode == 2
+    assert "takes observations of size 39, the task gives 45" in wrong.stderr
+    task = run("dexrl.cli.eval", "task=drawer", f"policy={expert('door')}", cwd=tmp_path)
+    assert "unknown task 'drawer'; valid tasks: relocate, pen, door, hammer" in task.stderr
+    mandatory = run("dexrl.cli.eval", "task=door", cwd=tmp_path)
+    assert mandatory.returncode == 2 and "missing mandatory value: policy" in mandatory.stderr
+    assert not list(tmp_path.glob("outputs/eval/*/*/episodes.json"))
+
+
+def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):
+    p = run("dexrl.cli.demos", "replya", cwd=tmp_path)
+    assert p.returncode == 2 and "expected a command (replay), got 'replya'" in p.stderr
+    bad = tmp_path / "bad.pickle"
+    bad.write_bytes(b"not a pickle")
+    p = run("dexrl.cli.demos", "replay", "task=door", f"path={bad}", cwd=tmp_path)
+    assert p.returncode == 2 and "bad.pickle" in p.stderr and "Traceback" not in p.stderr
+
+
+@needs_shared
+def test_demos_of_another_task_are_refused(tmp_path):
+    p = run("dexrl.cli.demos", "replay", "task=hammer", f"path={DOOR_DEMOS}", cwd=tmp_path)
+    assert p.returncode == 2
+    assert "observations of size 39 and actions of size 28; task hammer expects 46 and 26" in p.stderr
