@@ -1,0 +1,99 @@
+"""The released code's value baseline (mjrl MLPBaseline) and its Adam fitter."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+__all__ = ["ValueBaseline", "ValueFitter", "make_value_module"]
+
+
+class ValueBaseline(nn.Module):
+    """ReLU MLP on [clip(obs, -10, 10) / 10, t/1000, (t/1000)^2, (t/1000)^3, (t/1000)^4].
+
+    The time features let one network fit returns that shrink towards the horizon;
+    ``step_count`` (shape [..., 1]) is the step index within the episode, 0 at reset.
+    """
+
+    def __init__(self, obs_dim: int, hidden_sizes: Sequence[int] = (128, 128)) -> None:
+        super().__init__()
+        self.obs_dim = int(obs_dim)
+        sizes = (self.obs_dim + 4, *(int(h) for h in hidden_sizes))
+        layers = []
+        for a, b in itertools.pairwise(sizes):
+            layers += [nn.Linear(a, b), nn.ReLU()]
+        self.mlp = nn.Sequential(*layers, nn.Linear(sizes[-1], 1))
+
+    def features(self, obs: torch.Tensor, step_count: torch.Tensor) -> torch.Tensor:
+        t = step_count.to(obs.dtype) / 1000.0
+        return torch.cat([obs.clamp(-10.0, 10.0) / 10.0, t, t**2, t**3, t**4], dim=-1)
+
+    def forward(self, obs: torch.Tensor, step_count: torch.Tensor) -> torch.Tensor:
+        return self.mlp(self.features(obs, step_count))
+
+
+def make_value_module(
+    net: ValueBaseline, in_keys: Sequence[str] = ("observation", "step_count"), out_key: str = "state_value"
+) -> TensorDictModule:
+    """Wrap ``net`` as a TorchRL value module (e.g. for torchrl's GAE)."""
+    return TensorDictModule(net, in_keys=list(in_keys), out_keys=[out_key])
+
+
+class ValueFitter:
+    """Regress the baseline on return targets: MSE, Adam with weight decay (mjrl's reg_coef).
+
+    Keeps the Adam state across iterations, as mjrl does, so it is part of ``state_dict``.
+    """
+
+    def __init__(
+        self,
+        net: ValueBaseline,
+        lr: float = 1e-3,
+        weight_decay: float = 1e-3,
+        batch_size: int = 64,
+        epochs: int = 2,
+    ) -> None:
+        self.net = net
+        self.batch_size = int(batch_size)
+        self.epochs = int(epochs)
+        self.optimizer = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+
+    def fit(
+        self,
+        obs: torch.Tensor,
+        step_count: torch.Tensor,
+        targets: torch.Tensor,
+        generator: torch.Generator | None = None,
+    ) -> dict[str, float]:
+        """Run ``epochs`` passes of shuffled minibatches; return the MSE before and after.
+
+        Inputs may have any leading batch shape (e.g. [episodes, steps]); they are flattened.
+        """
+        dtype = next(self.net.parameters()).dtype
+        obs = obs.reshape(-1, self.net.obs_dim).to(dtype)
+        step_count = step_count.reshape(-1, 1)
+        targets = targets.reshape(-1, 1).to(dtype)
+        before = self._mse(obs, step_count, targets)
+        for _ in range(self.epochs):
+            perm = torch.randperm(len(obs), generator=generator)
+            for idx in perm.split(self.batch_size):
+                loss = (self.net(obs[idx], step_count[idx]) - targets[idx]).pow(2).mean()
+                self.optimizer.zero_grad()
+                loss.backward()
+                self.optimizer.step()
+        return {"value_loss_before": before, "value_loss_after": self._mse(obs, step_count, targets)}
+
+    @torch.no_grad()
+    def _mse(self, obs: torch.Tensor, step_count: torch.Tensor, targets: torch.Tensor) -> float:
+        return (self.net(obs, step_count) - targets).pow(2).mean().item()
+
+    def state_dict(self) -> dict:
+        return {"net": self.net.state_dict(), "optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.net.load_state_dict(state["net"])
+        self.optimizer.load_state_dict(state["optimizer"])
