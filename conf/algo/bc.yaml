@@ -1,0 +1,8 @@
+# behaviour cloning alone (paper eq. 5), evaluated with the mean policy
+defaults:
+  - policy_gradient_schema
+  - _self_
+name: bc
+rl: false
+bc_epochs: 5
+lam0: 0.0

@@ -1,0 +1,8 @@
+# "BC + RL": NPG after BC pretraining, no demo term (lam0 = 0)
+defaults:
+  - policy_gradient_schema
+  - _self_
+name: bc_rl
+bc_epochs: 5
+lam0: 0.0
+step_size: 0.05

@@ -1,0 +1,8 @@
+# NPG from scratch (paper eqs. 2-4)
+defaults:
+  - policy_gradient_schema
+  - _self_
+name: npg
+bc_epochs: 0
+lam0: 0.0
+step_size: 0.05

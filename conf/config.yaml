@@ -1,0 +1,28 @@
+# dexrl: one run = task x algo x reward (+ demos), schema dexrl.experiment.config.ExperimentConfig
+defaults:
+  - experiment_schema
+  - task: door
+  - algo: dapg
+  - reward: shaped
+  - demos: human
+  - _self_
+
+seed: 0
+iterations: 100
+trajectories_per_iter: 200  # the paper's N trajectories per iteration
+num_envs: 0                 # simulations stepped together; 0: trajectories_per_iter
+eval:
+  every: 5
+  episodes: 100             # the paper scores success on 100 trajectories
+checkpoint_every: 5
+resume: false
+wandb: true
+
+hydra:
+  run:
+    dir: outputs/runs/${task.name}-${algo.name}-${reward.type}/seed${seed}
+  sweep:
+    dir: outputs/runs
+    subdir: ${task.name}-${algo.name}-${reward.type}/seed${seed}
+  job:
+    chdir: false

@@ -1,0 +1,3 @@
+# demonstrations generated from a released expert: dexrl-demos generate task=... out=...
+source: file
+path: ${oc.env:DEXRL_DATA_DIR,data}/${task.name}-expert-v0.hdf5

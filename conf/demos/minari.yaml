@@ -1,0 +1,3 @@
+# the same human demonstrations as Minari datasets (local folder or downloaded through minari)
+source: file
+path: D4RL/${task.name}/human-v2

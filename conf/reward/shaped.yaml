@@ -1,0 +1,2 @@
+# the released environments' shaped reward (ADROIT.md)
+type: shaped

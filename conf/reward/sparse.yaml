@@ -1,0 +1,2 @@
+# the paper's indicator of task completion: 1 at a step where the goal holds
+type: sparse

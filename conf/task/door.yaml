@@ -1,0 +1,3 @@
+name: door
+mass_scale: 1.0
+size_scale: 1.0

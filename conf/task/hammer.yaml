@@ -1,0 +1,3 @@
+name: hammer
+mass_scale: 1.0
+size_scale: 1.0

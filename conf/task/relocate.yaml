@@ -1,0 +1,3 @@
+name: relocate
+mass_scale: 1.0
+size_scale: 1.0

@@ -1,0 +1,117 @@
+"""NPG, BC and DAPG as one on-policy agent (paper sections V and VI).
+
+One iteration: GAE advantages on the sampled episodes (torchrl's estimator with
+the time-feature value baseline), whitened; the gradient of eq. 6 from
+`DAPGLoss` (its demo term vanishes for lam0 = 0, which is NPG); one normalized
+natural-gradient step; the log-std floor; the value baseline refitted on
+discounted returns. BC pretraining on the demonstrations comes first.
+"""
+
+import warnings
+from typing import Optional
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.objectives.value import GAE
+from torchrl.objectives.value.functional import reward2go
+
+from ..experiment.config import PolicyGradientConfig
+from ..losses import DAPGLoss, behaviour_cloning, gaussian_kl, set_normalisation_from_demos
+from ..optim.npg import NaturalGradient
+from ..policies import GaussianMLP, make_actor, policy_record
+from ..policies.value import ValueBaseline, ValueFitter, make_value_module
+
+
+def demo_tensors(demos: list[dict]) -> TensorDict:
+    """All demonstration steps as one [N_demo] TensorDict of observations and actions."""
+    obs = torch.cat([torch.as_tensor(d["observations"], dtype=torch.float32) for d in demos])
+    act = torch.cat([torch.as_tensor(d["actions"], dtype=torch.float32) for d in demos])
+    return TensorDict(observation=obs, action=act, batch_size=[len(obs)])
+
+
+def needs_demos(cfg: PolicyGradientConfig) -> bool:
+    """BC pretraining or the demo term of eq. 6 read demonstrations."""
+    return cfg.bc_epochs > 0 or (cfg.rl and cfg.lam0 > 0)
+
+
+class PolicyGradientAgent:
+    """The policy, its value baseline, and the update of one NPG/DAPG iteration."""
+
+    def __init__(self, cfg: PolicyGradientConfig, obs_dim: int, act_dim: int, demos: Optional[list[dict]] = None):
+        self.cfg = cfg
+        if needs_demos(cfg) and not demos:
+            raise ValueError(f"algo {cfg.name} needs demonstrations (bc_epochs={cfg.bc_epochs}, lam0={cfg.lam0}); "
+                             "set demos.path")
+        self.demos = demo_tensors(demos) if demos else None
+        self.policy = GaussianMLP(obs_dim, act_dim, cfg.hidden_sizes, cfg.init_log_std, cfg.min_log_std)
+        self.actor = make_actor(self.policy)
+        self.value = ValueBaseline(obs_dim)
+        self.value_fitter = ValueFitter(self.value, lr=cfg.value_lr, weight_decay=cfg.value_weight_decay,
+                                        batch_size=cfg.value_batch_size, epochs=cfg.value_epochs)
+        self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=make_value_module(self.value),
+                       average_gae=False)
+        self.loss = DAPGLoss(self.actor, weighting=cfg.weighting, lam0=cfg.lam0, lam1=cfg.lam1)
+        self.optimizer = NaturalGradient(self.policy.parameters(), step_size=cfg.step_size, damping=cfg.damping,
+                                         cg_iters=cfg.cg_iters, step_rule=cfg.step_rule)
+        self.iteration = 0  # RL updates made: k in lam1^k
+
+    # -- behaviour cloning -----------------------------------------------------
+    def pretrain(self) -> dict:
+        """BC on the demos (with the policy's normalisation set from them); metrics."""
+        if self.demos is None or self.cfg.bc_epochs == 0:
+            return {}
+        obs, act = self.demos["observation"], self.demos["action"]
+        set_normalisation_from_demos(self.policy, obs, act)
+        losses = behaviour_cloning(self.policy, obs, act, epochs=self.cfg.bc_epochs, batch_size=self.cfg.bc_batch_size,
+                                   lr=self.cfg.bc_lr, loss_type=self.cfg.bc_loss)
+        return {"bc/loss_first_epoch": losses[0], "bc/loss_last_epoch": losses[-1]}
+
+    # -- one RL iteration ------------------------------------------------------
+    def update(self, batch: TensorDictBase) -> dict:
+        """One natural-gradient step on the (E, T) episodes in batch (with its "mask")."""
+        self.iteration += 1
+        mask = batch["mask"]
+        with torch.no_grad():
+            self.gae(batch)
+            returns = reward2go(batch["next", "reward"], batch["next", "done"], self.cfg.gamma, time_dim=-2)
+        rl = batch[mask].select("observation", "action", "advantage", "step_count")
+        advantage = rl["advantage"][:, 0]
+        rl["advantage"] = (advantage - advantage.mean()) / (advantage.std() + 1e-6)
+        inputs = TensorDict(rl=rl.exclude("step_count"), iteration=torch.tensor(self.iteration - 1), batch_size=[])
+        if self.demos is not None and self.cfg.lam0 > 0:
+            inputs["demo"] = self.demos
+        losses = self.loss(inputs)
+        objective = -(losses["loss_pg"] + losses["loss_demo"])
+        with torch.no_grad():
+            old_loc, old_scale = (t.detach() for t in self.policy(rl["observation"]))
+
+        def mean_kl():
+            return gaussian_kl(old_loc, old_scale, *self.policy(rl["observation"]))
+
+        step = self.optimizer.step(objective, mean_kl)
+        if step["skipped"]:
+            warnings.warn(f"iteration {self.iteration}: NPG update skipped ({step['reason']})", stacklevel=2)
+        self.policy.clamp_log_std_()
+        with torch.no_grad():
+            kl = mean_kl().item()
+        fit = self.value_fitter.fit(rl["observation"], rl["step_count"], returns[mask])
+        return {
+            "npg/loss_pg": losses["loss_pg"].item(), "npg/loss_demo": losses["loss_demo"].item(),
+            "npg/demo_weight": float(losses["demo_weight"]), "npg/kl": kl, "npg/alpha": step.get("alpha", 0.0),
+            "npg/skipped": float(step["skipped"]), "npg/log_std_mean": self.policy.log_std.mean().item(),
+            "npg/advantage_std": advantage.std().item(), **{f"value/{k}": v for k, v in fit.items()},
+        }
+
+    # -- checkpoints -----------------------------------------------------------
+    def policy_record(self) -> dict:
+        return policy_record(self.policy)
+
+    def state_dict(self) -> dict:
+        return {"policy": self.policy.state_dict(), "value": self.value.state_dict(),
+                "value_fitter": self.value_fitter.state_dict(), "iteration": self.iteration}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.policy.load_state_dict(state["policy"])
+        self.value.load_state_dict(state["value"])
+        self.value_fitter.load_state_dict(state["value_fitter"])
+        self.iteration = state["iteration"]

@@ -1,0 +1,43 @@
+"""dexrl [group=option ...] [key=value ...]: one training run, or a sweep with -m.
+
+    dexrl                                     DAPG on door with the human demos
+    dexrl algo=dapg task=pen reward=sparse
+    dexrl -m seed=0,1,2 algo=npg
+
+The run folder is outputs/runs/<task>-<algo>-<reward>/seed<k> (hydra.run.dir to
+change it); resume=true continues the run in it from its latest checkpoint.
+"""
+
+from pathlib import Path
+
+import hydra
+from hydra.core.config_store import ConfigStore
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import OmegaConf
+
+from ..experiment import Experiment, ExperimentConfig, PolicyGradientConfig
+from ._hydra import CONF_DIR, friendly_errors
+
+
+def register_experiment_configs() -> None:
+    cs = ConfigStore.instance()
+    cs.store(name="experiment_schema", node=ExperimentConfig)
+    cs.store(group="algo", name="policy_gradient_schema", node=PolicyGradientConfig)
+
+
+@friendly_errors("dexrl")
+def _main(cfg) -> dict:
+    config: ExperimentConfig = OmegaConf.to_object(cfg)
+    experiment = Experiment(config, Path(HydraConfig.get().runtime.output_dir))
+    summary = experiment.run()
+    print(" ".join(f"{k}={v}" for k, v in summary.items()))
+    return summary
+
+
+def main() -> None:
+    register_experiment_configs()
+    hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")(_main)()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,197 @@
+"""One training run: setup in a fixed order, then the iteration loop.
+
+    seed -> env -> demos (checked against the env) -> agent -> sampler -> log -> checkpoint (resume?)
+    per iteration: sample `trajectories_per_iter` whole episodes, update, evaluate every
+    `eval.every` iterations, log, checkpoint; at the end summary.json.
+
+Iteration k (1-based) is the k-th RL iteration; its train/success_rate is that
+of its own sampled, stochastic episodes, drawn before its update (the paper's
+measure). Iteration 0 is the policy after BC pretraining. The experiment never
+sees Hydra: it takes an ExperimentConfig and a run folder.
+"""
+
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Optional
+
+import torch
+from tqdm import tqdm
+
+from ..algorithms.npg import PolicyGradientAgent, needs_demos
+from ..collectors import EpisodeSampler, episode_stats
+from ..demos import load_demos
+from ..envs import TASKS, check_task, make_env
+from ..evaluation import evaluate
+from ..policies import save_policy
+from .checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from .config import ExperimentConfig, PolicyGradientConfig
+from .run_log import RunLog
+
+SUCCESS_GOAL = 0.9
+
+
+def first_iteration_reaching(history: list[dict], key: str, goal: float = SUCCESS_GOAL) -> Optional[int]:
+    """The first iteration >= 1 whose `key` is at least goal, or None."""
+    for row in history:
+        if row["iteration"] >= 1 and key in row and row[key] >= goal:
+            return row["iteration"]
+    return None
+
+
+def validate(cfg: ExperimentConfig) -> None:
+    """Refuse bad values before any work starts, naming the key and what was expected."""
+    check_task(cfg.task.name)
+    checks = [
+        (cfg.reward.type in ("shaped", "sparse"), "reward.type", "shaped or sparse", cfg.reward.type),
+        (cfg.iterations >= 0, "iterations", ">= 0", cfg.iterations),
+        (cfg.trajectories_per_iter >= 1, "trajectories_per_iter", ">= 1", cfg.trajectories_per_iter),
+        (cfg.num_envs >= 0, "num_envs", ">= 0 (0: trajectories_per_iter)", cfg.num_envs),
+        (cfg.eval.every >= 0, "eval.every", ">= 0", cfg.eval.every),
+        (cfg.eval.episodes >= 1, "eval.episodes", ">= 1", cfg.eval.episodes),
+        (cfg.checkpoint_every >= 1, "checkpoint_every", ">= 1", cfg.checkpoint_every),
+        (cfg.demos.source in ("file", "none"), "demos.source", "file or none", cfg.demos.source),
+    ]
+    if isinstance(cfg.algo, PolicyGradientConfig):
+        a = cfg.algo
+        checks += [
+            (a.step_size > 0, "algo.step_size", "> 0", a.step_size),
+            (a.bc_loss in ("nll", "mse"), "algo.bc_loss", "nll or mse", a.bc_loss),
+            (a.weighting in ("paper", "constant"), "algo.weighting", "paper or constant", a.weighting),
+            (a.step_rule in ("eq4", "kl"), "algo.step_rule", "eq4 or kl", a.step_rule),
+            (0 < a.gamma <= 1 and 0 <= a.gae_lambda <= 1, "algo.gamma/gae_lambda", "in (0, 1]", (a.gamma, a.gae_lambda)),
+            (a.lam0 >= 0 and 0 < a.lam1 <= 1, "algo.lam0/lam1", "lam0 >= 0, lam1 in (0, 1]", (a.lam0, a.lam1)),
+            (a.bc_epochs >= 0, "algo.bc_epochs", ">= 0", a.bc_epochs),
+        ]
+    for ok, key, expected, got in checks:
+        if not ok:
+            raise ValueError(f"{key} must be {expected}, got {got!r}")
+
+
+class Experiment:
+    def __init__(self, cfg: ExperimentConfig, run_dir: Path):
+        validate(cfg)
+        self.cfg, self.run_dir = cfg, Path(run_dir)
+        self.checkpoint_dir = self.run_dir / "checkpoints"
+        resume_from = latest_checkpoint(self.checkpoint_dir)
+        if resume_from is not None and not cfg.resume:
+            raise ValueError(f"run folder {self.run_dir} already holds checkpoints: pass resume=true to continue "
+                             "it, or choose another run folder")
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        torch.set_num_threads(cfg.torch_threads)
+        torch.manual_seed(cfg.seed)
+        self.demos = self._load_demos()
+        task = cfg.task
+        num_envs = cfg.num_envs or cfg.trajectories_per_iter
+        options = dict(threads=cfg.threads, mass_scale=task.mass_scale, size_scale=task.size_scale)
+        self.env = make_env(task.name, num_envs, cfg.reward.type, seed=cfg.seed, **options)
+        self.eval_env = make_env(task.name, min(cfg.eval.episodes, 100), cfg.reward.type, seed=cfg.seed + 1_000_003,
+                                 **options)
+        self.agent = PolicyGradientAgent(cfg.algo, self.env.task.obs_dim, self.env.task.act_dim, self.demos)
+        self.sampler = EpisodeSampler(self.env, self.agent.actor, cfg.trajectories_per_iter)
+        self.iteration, self.env_steps, self.wall_time, self.history = 0, 0, 0.0, []
+        self.started = False  # BC pretraining done
+        wandb_id = None
+        if resume_from is not None:
+            wandb_id = self._restore(load_checkpoint(resume_from))
+        self.log = RunLog(self.run_dir, cfg.wandb, asdict(cfg), wandb_id)
+        if resume_from is not None:
+            self.log.truncate_after(self.iteration)
+        (self.run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
+
+    def _load_demos(self) -> Optional[list[dict]]:
+        cfg = self.cfg
+        if not needs_demos(cfg.algo):
+            return None
+        if cfg.demos.source == "none" or not cfg.demos.path:
+            raise ValueError(f"algo {cfg.algo.name} needs demonstrations: set demos (e.g. demos=human) or demos.path")
+        return load_demos(cfg.demos.path, cfg.task.name)
+
+    # -- checkpoints -----------------------------------------------------------
+    def _state(self) -> dict:
+        return {
+            "iteration": self.iteration, "env_steps": self.env_steps, "wall_time": self.wall_time,
+            "history": self.history, "started": self.started, "policy": self.agent.policy_record(),
+            "agent": self.agent.state_dict(), "torch_rng": torch.get_rng_state(),
+            "env_rng": self.env.rng_state(), "eval_env_rng": self.eval_env.rng_state(),
+            "wandb_id": self.log.wandb_id,
+        }
+
+    def _restore(self, state: dict) -> Optional[str]:
+        self.iteration, self.env_steps, self.wall_time = state["iteration"], state["env_steps"], state["wall_time"]
+        self.history, self.started = state["history"], state["started"]
+        self.agent.load_state_dict(state["agent"])
+        torch.set_rng_state(state["torch_rng"])
+        self.env.set_rng_state(state["env_rng"])
+        self.eval_env.set_rng_state(state["eval_env_rng"])
+        return state["wandb_id"]
+
+    def checkpoint(self) -> None:
+        save_checkpoint(self.checkpoint_dir, self.iteration, self._state())
+
+    # -- the loop --------------------------------------------------------------
+    def _evaluate(self) -> dict:
+        stats = evaluate(self.eval_env, self.agent.policy, self.cfg.eval.episodes)
+        return {"eval/success_rate": stats.success_rate, "eval/return": stats.mean_return}
+
+    def _record(self, metrics: dict) -> None:
+        metrics = {"iteration": self.iteration, "env_steps": self.env_steps, **metrics}
+        self.history.append(metrics)
+        self.log.log({k: v for k, v in metrics.items() if k != "iteration"}, step=self.iteration)
+
+    def _due(self, every: int) -> bool:
+        return self.iteration == self.cfg.iterations or (every > 0 and self.iteration % every == 0)
+
+    def run(self) -> dict:
+        cfg = self.cfg
+        if not self.started:
+            start = time.perf_counter()
+            metrics = self.agent.pretrain()
+            metrics.update(self._evaluate())
+            self.wall_time += time.perf_counter() - start
+            self.started = True
+            self._record(metrics)
+            self.checkpoint()
+        iterations = cfg.iterations if cfg.algo.rl else 0
+        bar = tqdm(total=iterations, initial=self.iteration, disable=not cfg.progress, desc=cfg.task.name,
+                   dynamic_ncols=True)
+        while self.iteration < iterations:
+            start = time.perf_counter()
+            batch = self.sampler.sample()
+            sample_time = time.perf_counter() - start
+            stats = episode_stats(batch)
+            self.iteration += 1
+            self.env_steps += int(stats.lengths.sum())
+            metrics = {"train/success_rate": stats.success_rate, "train/return": stats.mean_return,
+                       "time/steps_per_s": self.sampler.env_steps_per_call / sample_time,
+                       "time/sample_s": sample_time}
+            metrics.update(self.agent.update(batch))
+            if self._due(cfg.eval.every):
+                metrics.update(self._evaluate())
+            self.wall_time += time.perf_counter() - start
+            metrics["time/iteration_s"] = time.perf_counter() - start
+            self._record(metrics)
+            bar.update(1)
+            bar.set_postfix(success=f"{stats.success_rate:.2f}", ret=f"{stats.mean_return:.0f}",
+                            sps=f"{metrics['time/steps_per_s']:.0f}")
+            if self._due(cfg.checkpoint_every):
+                self.checkpoint()
+        bar.close()
+        return self.finish()
+
+    def finish(self) -> dict:
+        last_eval = next((r["eval/success_rate"] for r in reversed(self.history) if "eval/success_rate" in r), None)
+        summary = {
+            "task": self.cfg.task.name, "algo": self.cfg.algo.name, "reward": self.cfg.reward.type,
+            "seed": self.cfg.seed, "iterations": self.iteration,
+            "iterations_to_90": first_iteration_reaching(self.history, "train/success_rate"),
+            "iterations_to_90_eval": first_iteration_reaching(self.history, "eval/success_rate"),
+            "final_success_rate": last_eval, "env_steps": self.env_steps, "wall_time_s": self.wall_time,
+            "trajectories_per_iter": self.cfg.trajectories_per_iter, "horizon": TASKS[self.cfg.task.name].horizon,
+        }
+        save_policy(self.agent.policy, self.run_dir / "policy.pt")
+        (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+        self.log.close()
+        self.sampler.shutdown()
+        return summary

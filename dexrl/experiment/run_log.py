@@ -1,0 +1,57 @@
+"""Metrics of a run: CSV (torchrl's CSVLogger) and an offline W&B run, both flushed as they go.
+
+On resume, CSV rows written after the checkpoint being resumed are dropped, so
+the files read as if the run had never stopped.
+"""
+
+import csv
+import os
+from pathlib import Path
+from typing import Optional
+
+from torchrl.record.loggers.csv import CSVLogger
+
+
+class RunLog:
+    def __init__(self, run_dir: Path, use_wandb: bool, config: dict, wandb_id: Optional[str] = None):
+        self.run_dir = run_dir
+        self.csv = CSVLogger(exp_name="metrics", log_dir=str(run_dir))
+        self.wandb = None
+        self.wandb_id = wandb_id
+        if use_wandb:
+            self.wandb = self._wandb(config, wandb_id)
+
+    def _wandb(self, config: dict, wandb_id: Optional[str]):
+        os.environ.setdefault("WANDB_MODE", "offline")
+        os.environ.setdefault("WANDB_SILENT", "true")
+        from torchrl.record.loggers.wandb import WandbLogger
+
+        logger = WandbLogger(exp_name=self.run_dir.name, offline=True, save_dir=str(self.run_dir),
+                             id=wandb_id, project="dexrl", config=config, resume="allow",
+                             log_env_packages=False)
+        self.wandb_id = logger.experiment.id
+        return logger
+
+    @property
+    def scalars_dir(self) -> Path:
+        return Path(self.csv.experiment.log_dir) / "scalars"
+
+    def log(self, metrics: dict, step: int) -> None:
+        for name, value in metrics.items():
+            self.csv.log_scalar(name, float(value), step=step)
+        if self.wandb is not None:
+            self.wandb.experiment.log({k: float(v) for k, v in metrics.items()}, step=step)
+
+    def truncate_after(self, step: int) -> None:
+        """Drop CSV rows logged after `step` (work lost with a crash, redone on resume)."""
+        for path in self.scalars_dir.rglob("*.csv"):
+            with open(path, newline="") as f:
+                rows = [r for r in csv.reader(f) if r and int(float(r[0])) <= step]
+            with open(path, "w", newline="") as f:
+                csv.writer(f).writerows(rows)
+
+    def close(self) -> None:
+        for fd in self.csv.experiment.files.values():
+            fd.close()
+        if self.wandb is not None:
+            self.wandb.experiment.finish()
