@@ -30,6 +30,7 @@ from .config import ExperimentConfig, PolicyGradientConfig
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
+RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress"})
 
 
 def first_iteration_reaching(history: list[dict], key: str, goal: float = SUCCESS_GOAL) -> Optional[int]:
@@ -94,11 +95,22 @@ class Experiment:
         self.started = False  # BC pretraining done
         wandb_id = None
         if resume_from is not None:
+            self._check_same_run()
             wandb_id = self._restore(load_checkpoint(resume_from))
         self.log = RunLog(self.run_dir, cfg.wandb, asdict(cfg), wandb_id)
         if resume_from is not None:
             self.log.truncate_after(self.iteration)
         (self.run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
+
+    def _check_same_run(self) -> None:
+        """A resumed run must be the same run: only its length and display may change."""
+        saved = json.loads((self.run_dir / "config.json").read_text())
+        now = json.loads(json.dumps(asdict(self.cfg)))
+        free = RESUMABLE_CHANGES
+        changed = sorted(k for k in set(saved) | set(now) if k not in free and saved.get(k) != now.get(k))
+        if changed:
+            raise ValueError(f"resume=true in {self.run_dir}, but the config differs from the saved one in: "
+                             f"{', '.join(changed)} (only {', '.join(sorted(free))} may change)")
 
     def _load_demos(self) -> Optional[list[dict]]:
         cfg = self.cfg

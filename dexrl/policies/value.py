@@ -60,7 +60,8 @@ class ValueFitter:
         self.net = net
         self.batch_size = int(batch_size)
         self.epochs = int(epochs)
-        self.optimizer = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
+        # fused: one kernel per step for all parameters; the 64-sample steps are overhead-bound
+        self.optimizer = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay, fused=True)
 
     def fit(
         self,
@@ -77,19 +78,20 @@ class ValueFitter:
         obs = obs.reshape(-1, self.net.obs_dim).to(dtype)
         step_count = step_count.reshape(-1, 1)
         targets = targets.reshape(-1, 1).to(dtype)
-        before = self._mse(obs, step_count, targets)
+        features = self.net.features(obs, step_count)  # once, not per minibatch
+        before = self._mse(features, targets)
         for _ in range(self.epochs):
             perm = torch.randperm(len(obs), generator=generator)
             for idx in perm.split(self.batch_size):
-                loss = (self.net(obs[idx], step_count[idx]) - targets[idx]).pow(2).mean()
+                loss = (self.net.mlp(features[idx]) - targets[idx]).pow(2).mean()
                 self.optimizer.zero_grad()
                 loss.backward()
                 self.optimizer.step()
-        return {"value_loss_before": before, "value_loss_after": self._mse(obs, step_count, targets)}
+        return {"value_loss_before": before, "value_loss_after": self._mse(features, targets)}
 
     @torch.no_grad()
-    def _mse(self, obs: torch.Tensor, step_count: torch.Tensor, targets: torch.Tensor) -> float:
-        return (self.net(obs, step_count) - targets).pow(2).mean().item()
+    def _mse(self, features: torch.Tensor, targets: torch.Tensor) -> float:
+        return (self.net.mlp(features) - targets).pow(2).mean().item()
 
     def state_dict(self) -> dict:
         return {"net": self.net.state_dict(), "optimizer": self.optimizer.state_dict()}

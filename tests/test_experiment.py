@@ -1,0 +1,136 @@
+"""The training run end to end: configs compose, algorithms run, runs resume exactly."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from shared_data import DOOR_DEMOS, needs_shared
+
+from dexrl.cli._hydra import CONF_DIR
+from dexrl.cli.train import register_experiment_configs
+from dexrl.experiment import Experiment, ExperimentConfig
+from dexrl.experiment.experiment import first_iteration_reaching, validate
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = ["trajectories_per_iter=4", "num_envs=4", "eval.episodes=2", "eval.every=1", "wandb=false",
+        "progress=false", "threads=1", f"demos.path={DOOR_DEMOS}", "algo.bc_epochs=1"]
+
+
+def composed(*overrides) -> ExperimentConfig:
+    register_experiment_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=list(overrides))
+    return OmegaConf.to_object(cfg)
+
+
+@pytest.mark.parametrize("task", ["relocate", "pen", "door", "hammer"])
+@pytest.mark.parametrize("algo", ["npg", "bc", "dapg", "bc_rl"])
+@pytest.mark.parametrize("reward", ["shaped", "sparse"])
+def test_every_config_composes_into_typed_objects(task, algo, reward):
+    cfg = composed(f"task={task}", f"algo={algo}", f"reward={reward}")
+    validate(cfg)
+    assert cfg.task.name == task and cfg.algo.name == algo and cfg.reward.type == reward
+    assert type(cfg.algo).__name__ == "PolicyGradientConfig"
+
+
+def test_defaults_are_the_papers():
+    cfg = composed()
+    assert (cfg.task.name, cfg.algo.name) == ("door", "dapg")
+    assert cfg.trajectories_per_iter == 200 and cfg.eval.episodes == 100
+    a = cfg.algo
+    assert (a.lam0, a.lam1, a.weighting, a.step_size, a.gamma, a.gae_lambda) == (0.1, 0.95, "paper", 0.05, 0.995, 0.97)
+    assert a.hidden_sizes == [32, 32] and a.min_log_std == -3.0
+
+
+def run_cli(*args, cwd=REPO, **kw):
+    return subprocess.run([sys.executable, "-m", "dexrl.cli.train", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=600, **kw)
+
+
+def test_bad_config_is_refused_at_start(tmp_path):
+    out = f"hydra.run.dir={tmp_path}/run"
+    typo = run_cli("algo.stepsize=0.1", out)
+    assert typo.returncode != 0 and "stepsize" in typo.stderr
+    wrong_type = run_cli("algo.step_size=big", out)
+    assert wrong_type.returncode != 0 and "step_size" in wrong_type.stderr
+    negative = run_cli("algo.step_size=-1", out)
+    assert negative.returncode == 2 and "dexrl: error: algo.step_size must be > 0, got -1.0" in negative.stderr
+    task = run_cli("task=drawer", out)
+    assert task.returncode != 0 and "drawer" in task.stderr
+    missing = run_cli("demos.path=/nowhere/demos.pickle", out)
+    assert missing.returncode == 2 and "demo file /nowhere/demos.pickle does not exist" in missing.stderr
+    assert not (tmp_path / "run" / "checkpoints").exists()
+
+
+@needs_shared
+def test_demos_of_the_wrong_task_are_refused_before_training(tmp_path):
+    with pytest.raises(ValueError, match="task hammer expects 46 and 26"):
+        Experiment(composed("task=hammer", *TINY), tmp_path / "run")
+
+
+def metrics(run: Path) -> dict:
+    """Every logged scalar but the timings."""
+    scalars = run / "metrics" / "scalars"
+    return {p.relative_to(scalars).as_posix(): p.read_text() for p in sorted(scalars.rglob("*.csv"))
+            if p.parent.name != "time"}
+
+
+@needs_shared
+@pytest.mark.parametrize("algo", ["npg", "bc", "dapg"])
+def test_each_algorithm_runs_end_to_end(tmp_path, algo):
+    run = tmp_path / algo
+    summary = Experiment(composed(f"algo={algo}", "iterations=2", *TINY), run).run()
+    for key in ("iterations_to_90", "iterations_to_90_eval", "final_success_rate", "env_steps", "wall_time_s"):
+        assert key in summary
+    assert json.loads((run / "summary.json").read_text()) == summary
+    assert summary["env_steps"] == (2 * 4 * 200 if algo != "bc" else 0)
+    assert (run / "policy.pt").is_file() and list((run / "checkpoints").glob("iter_*.pt"))
+    rows = (run / "metrics" / "scalars" / "eval" / "success_rate.csv").read_text().splitlines()
+    assert len(rows) == (3 if algo != "bc" else 1)  # iteration 0 (after BC) and every iteration
+    if algo != "bc":
+        assert (run / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().count("\n") == 2
+
+
+def test_iterations_to_90_counts_rl_iterations_only():
+    history = [{"iteration": 0, "eval/success_rate": 0.95}, {"iteration": 1, "train/success_rate": 0.5},
+               {"iteration": 2, "train/success_rate": 0.91, "eval/success_rate": 0.8},
+               {"iteration": 3, "train/success_rate": 0.2, "eval/success_rate": 0.9}]
+    assert first_iteration_reaching(history, "train/success_rate") == 2
+    assert first_iteration_reaching(history, "eval/success_rate") == 3
+    assert first_iteration_reaching(history[:2], "train/success_rate") is None
+
+
+@needs_shared
+def test_killed_run_resumes_to_the_same_end(tmp_path):
+    """SIGKILL after the second checkpoint; resume=true ends with the uninterrupted run's metrics and policy."""
+    args = ["algo=dapg", "iterations=6", "checkpoint_every=2", *TINY]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert run_cli(*args, f"hydra.run.dir={whole}").returncode == 0
+    proc = subprocess.Popen([sys.executable, "-m", "dexrl.cli.train", *args, f"hydra.run.dir={cut}"], cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while not (cut / "checkpoints" / "iter_000002.pt").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (cut / "summary.json").exists()
+    again = run_cli(*args, f"hydra.run.dir={cut}")
+    assert again.returncode == 2 and "pass resume=true" in again.stderr
+    resumed = run_cli(*args, "resume=true", f"hydra.run.dir={cut}")
+    assert resumed.returncode == 0, resumed.stderr
+    assert metrics(cut) == metrics(whole)
+    a, b = (torch.load(r / "policy.pt", weights_only=True)["state_dict"] for r in (whole, cut))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    s_whole, s_cut = (json.loads((r / "summary.json").read_text()) for r in (whole, cut))
+    assert {k: v for k, v in s_whole.items() if k != "wall_time_s"} == {k: v for k, v in s_cut.items()
+                                                                         if k != "wall_time_s"}
+    changed = run_cli(*args, "resume=true", "seed=5", f"hydra.run.dir={cut}")
+    assert changed.returncode == 2 and "config differs from the saved one in: seed" in changed.stderr
