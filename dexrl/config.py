@@ -2,11 +2,13 @@
 
 Hydra checks every key and type against these at start, so a misspelt key or a
 wrong type fails before any work. The experiment and tools take these plain
-dataclasses, so they run from Python without Hydra.
+dataclasses, so they run from Python without Hydra:
+
+    Experiment(ExperimentConfig(task=TaskConfig("pen"), reward=RewardConfig("sparse")), run_dir)
 """
 
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -33,11 +35,102 @@ class ReplayConfig:
     """dexrl-demos replay: re-run recorded demonstrations' actions in the env."""
 
     task: str = "door"
-    path: str = "???"
+    path: str = "???"  # a hand_dapg pickle, a dexrl/Minari HDF5 file, or a Minari dataset id (D4RL/door/human-v2)
     skip: int = 0  # leading steps left out of both returns (recordings start before init_state_dict)
+
+
+@dataclass
+class GenerateConfig:
+    """dexrl-demos generate: successful episodes of an expert's mean action plus uniform action noise."""
+
+    task: str = "hammer"
+    policy: str = "???"  # a dexrl policy/checkpoint or an mjrl pickle
+    episodes: int = 25  # successful episodes kept
+    noise: float = 0.1  # U[-noise, noise] added to each normalized action dimension at each step
+    seed: int = 0
+    out: str = ""  # the HDF5 file to write; "": <run folder>/<task>-expert-v0.hdf5
+    max_attempts: int = 0  # episodes rolled out at most; 0: 20 * episodes
+    torch_threads: int = 1
+
+
+@dataclass
+class TaskConfig:
+    name: str = "door"
+    mass_scale: Any = 1.0  # a number, or [low, high] drawn at every reset (ensemble training)
+    size_scale: Any = 1.0
+
+
+@dataclass
+class RewardConfig:
+    type: str = "shaped"  # shaped | sparse
+
+
+@dataclass
+class DemosConfig:
+    source: str = "file"  # file (hand_dapg pickle, dexrl/Minari HDF5, or a Minari id) | none
+    path: Optional[str] = None
+
+
+@dataclass
+class PolicyGradientConfig:
+    """NPG, BC and DAPG: one family (BC pretraining, then natural-gradient steps on eq. 6)."""
+
+    name: str = "dapg"
+    rl: bool = True  # False: behaviour cloning only
+    # policy (ALGORITHMS.md: (32, 32) tanh, log-std 0 with a floor of -3)
+    hidden_sizes: list[int] = field(default_factory=lambda: [32, 32])
+    init_log_std: float = 0.0
+    min_log_std: float = -3.0
+    # behaviour cloning (0 epochs: none)
+    bc_epochs: int = 5
+    bc_batch_size: int = 32
+    bc_lr: float = 1e-3
+    bc_loss: str = "nll"  # nll: the paper's maximum likelihood; mse: the released code
+    # natural policy gradient
+    step_size: float = 0.05
+    step_rule: str = "eq4"  # eq4: sqrt(delta / g'F^-1 g) (paper and mjrl); kl: sqrt(2 delta / ...)
+    damping: float = 1e-4
+    cg_iters: int = 10
+    gamma: float = 0.995
+    gae_lambda: float = 0.97
+    # demo term of eq. 6 (lam0 = 0: NPG)
+    lam0: float = 0.1
+    lam1: float = 0.95
+    weighting: str = "paper"  # paper: lam0 lam1^k max A; constant: lam0 lam1^k (released code)
+    # value baseline
+    value_epochs: int = 2
+    value_batch_size: int = 64
+    value_lr: float = 1e-3
+    value_weight_decay: float = 1e-3
+
+
+@dataclass
+class EvalSettings:
+    every: int = 5  # iterations between mean-policy evaluations (0: only at the end)
+    episodes: int = 100
+
+
+@dataclass
+class ExperimentConfig:
+    task: TaskConfig = field(default_factory=TaskConfig)
+    algo: Any = field(default_factory=PolicyGradientConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    demos: DemosConfig = field(default_factory=DemosConfig)
+    eval: EvalSettings = field(default_factory=EvalSettings)
+    seed: int = 0
+    iterations: int = 100
+    trajectories_per_iter: int = 200
+    num_envs: int = 0  # simulations in the sampling env; 0: trajectories_per_iter (one round)
+    threads: int = 0  # MuJoCo threads; 0: all cores
+    torch_threads: int = 1
+    checkpoint_every: int = 5
+    resume: bool = False
+    wandb: bool = True  # an offline W&B run in the run folder (wandb sync later)
+    progress: bool = True
 
 
 def register_configs() -> None:
     cs = ConfigStore.instance()
     cs.store(name="eval_schema", node=EvalConfig)
     cs.store(name="replay_schema", node=ReplayConfig)
+    cs.store(name="generate_schema", node=GenerateConfig)

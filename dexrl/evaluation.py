@@ -5,13 +5,12 @@ from torchrl.envs.utils import ExplorationType
 
 from .collectors import EpisodeSampler, EpisodeStats, episode_stats
 from .envs import AdroitEnv
-from .policies import GaussianMLP, make_actor
 
 
-def evaluate(env: AdroitEnv, net: GaussianMLP, episodes: int, stochastic: bool = False) -> EpisodeStats:
-    """Episode stats of `episodes` episodes of net (mean action unless stochastic)."""
+def evaluate(env: AdroitEnv, actor, episodes: int, stochastic: bool = False) -> EpisodeStats:
+    """Episode stats of `episodes` episodes of a TorchRL actor (its deterministic mode unless stochastic)."""
     mode = ExplorationType.RANDOM if stochastic else ExplorationType.DETERMINISTIC
-    sampler = EpisodeSampler(env, make_actor(net), episodes, exploration=mode)
+    sampler = EpisodeSampler(env, actor, episodes, exploration=mode)
     try:
         with torch.no_grad():
             return episode_stats(sampler.sample())

@@ -9,7 +9,7 @@ from shared_data import DOOR_DEMOS, expert, needs_shared
 
 from dexrl.envs import make_env
 from dexrl.evaluation import evaluate
-from dexrl.policies import load_policy
+from dexrl.policies import load_policy, make_actor
 
 
 def run(module, *args, cwd):
@@ -38,7 +38,7 @@ def test_released_experts_succeed(task, episodes, floor):
     gives 0.80 over 400 episodes, this env 0.81 over 800 (docs/results.md)."""
     env = make_env(task, num_envs=100, seed=1)
     net = load_policy(expert(task), env.task.obs_dim, env.task.act_dim)
-    assert evaluate(env, net, episodes).success_rate >= floor
+    assert evaluate(env, make_actor(net), episodes).success_rate >= floor
 
 
 @needs_shared

@@ -1,0 +1,34 @@
+"""Algorithms, by the type of their config.
+
+An agent gives the experiment loop what it needs and nothing of how it learns:
+  actor            TorchRL actor that samples (RANDOM mode) and evaluates (DETERMINISTIC mode)
+  pretrain()       work before the first iteration (e.g. BC on the demos) -> metrics
+  update(batch)    one iteration on that iteration's (E, T) episodes with their "mask" -> metrics
+  policy_record()  the policy, as dexrl-eval loads it
+  state_dict() / load_state_dict()   everything needed to continue exactly
+  needs_demos(cfg) (static) whether the config reads demonstrations
+"""
+
+from ..config import PolicyGradientConfig
+from .npg import PolicyGradientAgent
+
+AGENTS = {PolicyGradientConfig: PolicyGradientAgent}
+
+
+def _agent_class(cfg):
+    try:
+        return AGENTS[type(cfg)]
+    except KeyError:
+        raise ValueError(f"no algorithm for config {type(cfg).__name__}; known: "
+                         f"{', '.join(c.__name__ for c in AGENTS)}") from None
+
+
+def needs_demos(cfg) -> bool:
+    return _agent_class(cfg).needs_demos(cfg)
+
+
+def build_agent(cfg, obs_dim: int, act_dim: int, demos=None):
+    return _agent_class(cfg)(cfg, obs_dim, act_dim, demos)
+
+
+__all__ = ["AGENTS", "build_agent", "needs_demos", "PolicyGradientAgent"]

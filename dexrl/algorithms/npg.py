@@ -15,7 +15,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives.value import GAE
 from torchrl.objectives.value.functional import reward2go
 
-from ..experiment.config import PolicyGradientConfig
+from ..config import PolicyGradientConfig
 from ..losses import DAPGLoss, behaviour_cloning, gaussian_kl, set_normalisation_from_demos
 from ..optim.npg import NaturalGradient
 from ..policies import GaussianMLP, make_actor, policy_record
@@ -29,17 +29,17 @@ def demo_tensors(demos: list[dict]) -> TensorDict:
     return TensorDict(observation=obs, action=act, batch_size=[len(obs)])
 
 
-def needs_demos(cfg: PolicyGradientConfig) -> bool:
-    """BC pretraining or the demo term of eq. 6 read demonstrations."""
-    return cfg.bc_epochs > 0 or (cfg.rl and cfg.lam0 > 0)
-
-
 class PolicyGradientAgent:
     """The policy, its value baseline, and the update of one NPG/DAPG iteration."""
 
+    @staticmethod
+    def needs_demos(cfg: PolicyGradientConfig) -> bool:
+        """BC pretraining or the demo term of eq. 6 read demonstrations."""
+        return cfg.bc_epochs > 0 or (cfg.rl and cfg.lam0 > 0)
+
     def __init__(self, cfg: PolicyGradientConfig, obs_dim: int, act_dim: int, demos: Optional[list[dict]] = None):
         self.cfg = cfg
-        if needs_demos(cfg) and not demos:
+        if self.needs_demos(cfg) and not demos:
             raise ValueError(f"algo {cfg.name} needs demonstrations (bc_epochs={cfg.bc_epochs}, lam0={cfg.lam0}); "
                              "set demos.path")
         self.demos = demo_tensors(demos) if demos else None

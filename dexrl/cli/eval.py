@@ -16,7 +16,7 @@ from omegaconf import OmegaConf
 from ..config import EvalConfig, register_configs
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
-from ..policies import load_policy
+from ..policies import load_policy, make_actor
 from ._hydra import CONF_DIR, friendly_errors
 
 
@@ -29,7 +29,7 @@ def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:
     num_envs = cfg.num_envs or min(cfg.episodes, 100)
     env = make_env(cfg.task, num_envs=num_envs, reward=cfg.reward, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.mass_scale, size_scale=cfg.size_scale)
-    stats = evaluate(env, net, cfg.episodes, stochastic=cfg.stochastic)
+    stats = evaluate(env, make_actor(net), cfg.episodes, stochastic=cfg.stochastic)
     result = {"task": cfg.task, "policy": str(cfg.policy), "episodes": cfg.episodes, "seed": cfg.seed,
               "success_rate": stats.success_rate, "mean_return": stats.mean_return,
               "per_episode": stats.as_records()}

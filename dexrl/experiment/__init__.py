@@ -1,6 +1,6 @@
 """The training run: typed config, experiment loop, checkpoints, metrics."""
 
-from .config import (DemosConfig, EvalSettings, ExperimentConfig, PolicyGradientConfig, RewardConfig,
+from ..config import (DemosConfig, EvalSettings, ExperimentConfig, PolicyGradientConfig, RewardConfig,
                      TaskConfig)
 from .experiment import Experiment
 

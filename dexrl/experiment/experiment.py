@@ -19,14 +19,13 @@ from typing import Optional
 import torch
 from tqdm import tqdm
 
-from ..algorithms.npg import PolicyGradientAgent, needs_demos
+from ..algorithms import build_agent, needs_demos
 from ..collectors import EpisodeSampler, episode_stats
 from ..demos import load_demos
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
-from ..policies import save_policy
 from .checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
-from .config import ExperimentConfig, PolicyGradientConfig
+from ..config import ExperimentConfig, PolicyGradientConfig
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
@@ -54,7 +53,7 @@ def validate(cfg: ExperimentConfig) -> None:
         (cfg.checkpoint_every >= 1, "checkpoint_every", ">= 1", cfg.checkpoint_every),
         (cfg.demos.source in ("file", "none"), "demos.source", "file or none", cfg.demos.source),
     ]
-    if isinstance(cfg.algo, PolicyGradientConfig):
+    if isinstance(cfg.algo, PolicyGradientConfig):  # each algorithm family checks its own values
         a = cfg.algo
         checks += [
             (a.step_size > 0, "algo.step_size", "> 0", a.step_size),
@@ -89,7 +88,7 @@ class Experiment:
         self.env = make_env(task.name, num_envs, cfg.reward.type, seed=cfg.seed, **options)
         self.eval_env = make_env(task.name, min(cfg.eval.episodes, 100), cfg.reward.type, seed=cfg.seed + 1_000_003,
                                  **options)
-        self.agent = PolicyGradientAgent(cfg.algo, self.env.task.obs_dim, self.env.task.act_dim, self.demos)
+        self.agent = build_agent(cfg.algo, self.env.task.obs_dim, self.env.task.act_dim, self.demos)
         self.sampler = EpisodeSampler(self.env, self.agent.actor, cfg.trajectories_per_iter)
         self.iteration, self.env_steps, self.wall_time, self.history = 0, 0, 0.0, []
         self.started = False  # BC pretraining done
@@ -144,7 +143,7 @@ class Experiment:
 
     # -- the loop --------------------------------------------------------------
     def _evaluate(self) -> dict:
-        stats = evaluate(self.eval_env, self.agent.policy, self.cfg.eval.episodes)
+        stats = evaluate(self.eval_env, self.agent.actor, self.cfg.eval.episodes)
         return {"eval/success_rate": stats.success_rate, "eval/return": stats.mean_return}
 
     def _record(self, metrics: dict) -> None:
@@ -202,7 +201,7 @@ class Experiment:
             "final_success_rate": last_eval, "env_steps": self.env_steps, "wall_time_s": self.wall_time,
             "trajectories_per_iter": self.cfg.trajectories_per_iter, "horizon": TASKS[self.cfg.task.name].horizon,
         }
-        save_policy(self.agent.policy, self.run_dir / "policy.pt")
+        torch.save(self.agent.policy_record(), self.run_dir / "policy.pt")
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
         self.log.close()
         self.sampler.shutdown()
