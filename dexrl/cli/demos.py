@@ -1,17 +1,29 @@
 """dexrl-demos COMMAND key=value...: work with demonstration files.
 
-  dexrl-demos replay task=door path=PATH   replay each demo's actions from its
+  dexrl-demos replay task=door path=SOURCE   replay each demo's actions from its
       recorded initial state; print recorded return, replayed return and their
-      ratio per demo, then the median ratio as the last line.
+      ratio per demo, then the median ratio as the last line. SOURCE: a
+      hand_dapg pickle, a dexrl or Minari HDF5 file, or a Minari dataset id
+      (D4RL/door/human-v2, looked up in $DEXRL_DATA_DIR, $MINARI_DATASETS_PATH,
+      ~/.minari/datasets).
+  dexrl-demos generate task=hammer policy=PATH episodes=25 noise=0.1 seed=0 [out=FILE]
+      record successful episodes of the policy's mean action plus uniform action
+      noise U[-noise, noise] in a dexrl HDF5 demo file (default: in the run
+      folder outputs/demos/generate/..., <task>-expert-v0.hdf5); print the kept
+      episodes' mean return and success, then path=FILE as the last line.
 """
 
 import sys
+from pathlib import Path
 
 import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from ..config import ReplayConfig, register_configs
-from ..demos import load_demos
+from ..config import GenerateConfig, ReplayConfig, register_configs
+from ..demos import check_replayable, load_demos, save_demos
+from ..demos.generate import GenerateResult, GenerationFailed, generate
 from ..demos.replay import replay_demos
 from ._hydra import CONF_DIR, friendly_errors
 
@@ -20,6 +32,7 @@ from ._hydra import CONF_DIR, friendly_errors
 def _replay(cfg) -> None:
     config: ReplayConfig = OmegaConf.to_object(cfg)
     demos = load_demos(config.path, config.task)
+    check_replayable(demos, config.path)
     result = replay_demos(config.task, demos, skip=config.skip)
     print(f"{'demo':>4} {'recorded':>10} {'replayed':>10} {'ratio':>7}")
     for i, (rec, rep, ratio) in enumerate(zip(result.recorded, result.replayed, result.ratios)):
@@ -27,7 +40,33 @@ def _replay(cfg) -> None:
     print(f"median_ratio={result.median_ratio:.4f}")
 
 
-COMMANDS = {"replay": (_replay, "demos_replay")}
+def run_generate(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateResult]:
+    """Generate the demos and write them (to config.out, or run_dir/<task>-expert-v0.hdf5)."""
+    torch.set_num_threads(config.torch_threads)
+    out = Path(config.out) if config.out else run_dir / f"{config.task}-expert-v0.hdf5"
+    try:
+        result = generate(config.task, config.policy, config.episodes, config.noise, config.seed,
+                          max_attempts=config.max_attempts or None)
+    except GenerationFailed as e:  # a user error: the wrong policy, or too much noise
+        raise ValueError(str(e)) from None
+    metadata = {"source": "dexrl-demos generate", "policy": str(config.policy), "noise": config.noise,
+                "seed": config.seed, "episodes_attempted": result.attempted}
+    return save_demos(out, result.demos, config.task, metadata), result
+
+
+@friendly_errors("dexrl-demos generate")
+def _generate(cfg) -> None:
+    config: GenerateConfig = OmegaConf.to_object(cfg)
+    path, result = run_generate(config, Path(HydraConfig.get().runtime.output_dir))
+    kept = len(result.demos)
+    print(f"kept {kept} successful episodes of {result.attempted} rolled out "
+          f"({kept / result.attempted:.1%} success; noise {config.noise}, seed {config.seed})")
+    print(f"mean_return={result.returns.mean():.2f}")  # of the kept episodes
+    print("success_rate=1.0000")  # of the kept episodes: only successes are kept
+    print(f"path={path.resolve()}")
+
+
+COMMANDS = {"replay": (_replay, "demos_replay"), "generate": (_generate, "demos_generate")}
 
 
 def main() -> None:

@@ -1,25 +1,87 @@
-"""Demonstrations: readers, replay check (and, later, writers and expert generation)."""
+"""Demonstrations: readers (hand_dapg pickles, dexrl and Minari HDF5), writers, replay, expert generation."""
 
 from pathlib import Path
 
 from ..envs import TASKS, check_task
 from .hand_dapg import load_hand_dapg_demos
+from .minari import DatasetNotFoundError, find_minari_dataset, is_dataset_id, load_minari_demos
+from .store import demo_file_attrs, load_dexrl_demos, read_hdf5_episodes, save_demos
+
+PICKLE_SUFFIXES = (".pickle", ".pkl")
+HDF5_SUFFIXES = (".hdf5", ".h5")
 
 
-def load_demos(path, task: str) -> list[dict]:
-    """Demos from a file, refused unless their sizes fit the task's observations and actions."""
+def load_demos(path_or_id, task: str) -> list[dict]:
+    """Demos from a file or a Minari dataset, refused unless their sizes fit the task.
+
+    path_or_id: an existing ``.pickle``/``.pkl`` (hand_dapg demos), an existing
+    ``.hdf5``/``.h5`` (a dexrl demo file or a Minari ``main_data.hdf5``), a
+    Minari dataset folder, or a Minari dataset id such as ``D4RL/door/human-v2``
+    (looked up by :func:`find_minari_dataset`). Each demo's ``init_state_dict``
+    keeps qpos, qvel and the task's state keys (None if the source has none).
+    """
     task_cls = TASKS[check_task(task)]
-    path = Path(path)
-    if not path.exists():
+    source = str(path_or_id)
+    path = Path(path_or_id).expanduser()
+    recorded_task = None
+    if path.is_dir() and (path / "data" / "main_data.hdf5").is_file():  # a Minari dataset folder
+        path = path / "data" / "main_data.hdf5"
+    if path.is_file():
+        suffix = path.suffix.lower()
+        if suffix in PICKLE_SUFFIXES:
+            demos = load_hand_dapg_demos(path)
+        elif suffix in HDF5_SUFFIXES:
+            demos = read_hdf5_episodes(path)
+            recorded_task = demo_file_attrs(path).get("task")
+        else:
+            raise ValueError(f"demo file {path}: unknown kind {suffix or '(no suffix)'!r}; expected a hand_dapg "
+                             f"pickle ({', '.join(PICKLE_SUFFIXES)}), an HDF5 file ({', '.join(HDF5_SUFFIXES)}) "
+                             f"or a Minari dataset id like D4RL/door/human-v2")
+    elif path.exists():
+        raise ValueError(f"demo source {path} is a folder without data/main_data.hdf5 (not a Minari dataset)")
+    elif is_dataset_id(source):
+        path = find_minari_dataset(source)
+        demos = read_hdf5_episodes(path, what=f"Minari dataset {source} file")
+    else:
         raise FileNotFoundError(f"demo file {path} does not exist")
-    demos = load_hand_dapg_demos(path)
-    obs_dim, act_dim = demos[0]["observations"].shape[1], demos[0]["actions"].shape[1]
-    if (obs_dim, act_dim) != (task_cls.obs_dim, task_cls.act_dim):
-        raise ValueError(
-            f"demo file {path} has observations of size {obs_dim} and actions of size {act_dim}; "
-            f"task {task} expects {task_cls.obs_dim} and {task_cls.act_dim}"
-        )
+    if not demos:
+        raise ValueError(f"demo file {path} holds no demonstrations")
+    for i, d in enumerate(demos):
+        obs_dim, act_dim = d["observations"].shape[1], d["actions"].shape[1]
+        if (obs_dim, act_dim) != (task_cls.obs_dim, task_cls.act_dim):
+            which = "" if i == 0 else f" (demo {i})"
+            raise ValueError(
+                f"demo file {path}{which} has observations of size {obs_dim} and actions of size {act_dim}; "
+                f"task {task} expects {task_cls.obs_dim} and {task_cls.act_dim}"
+            )
+    if isinstance(recorded_task, str) and recorded_task != task:
+        raise ValueError(f"demo file {path} was recorded for task {recorded_task}, not {task}")
+    keep = {"qpos", "qvel", *task_cls.state_fields}
+    for d in demos:
+        if d.get("init_state_dict") is not None:
+            d["init_state_dict"] = {k: v for k, v in d["init_state_dict"].items() if k in keep}
     return demos
 
 
-__all__ = ["load_demos", "load_hand_dapg_demos"]
+def check_replayable(demos: list[dict], source) -> None:
+    """Refuse demos without an initial state (qpos, qvel): their actions cannot be replayed."""
+    missing = [i for i, d in enumerate(demos)
+               if not isinstance(d.get("init_state_dict"), dict) or not {"qpos", "qvel"} <= d["init_state_dict"].keys()]
+    if missing:
+        raise ValueError(f"cannot replay {source}: {len(missing)} of {len(demos)} demos (first: demo {missing[0]}) "
+                         f"record no initial state (qpos and qvel in infos or init_state_dict)")
+
+
+__all__ = [
+    "DatasetNotFoundError",
+    "check_replayable",
+    "demo_file_attrs",
+    "find_minari_dataset",
+    "is_dataset_id",
+    "load_demos",
+    "load_dexrl_demos",
+    "load_hand_dapg_demos",
+    "load_minari_demos",
+    "read_hdf5_episodes",
+    "save_demos",
+]

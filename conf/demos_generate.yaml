@@ -1,0 +1,18 @@
+# dexrl-demos generate: expert demos with uniform action noise, written as a dexrl HDF5 file
+# (schema: dexrl.config.GenerateConfig)
+defaults:
+  - generate_schema
+  - _self_
+
+task: hammer
+policy: ???
+episodes: 25
+noise: 0.1
+seed: 0
+out: ""
+
+hydra:
+  run:
+    dir: outputs/demos/generate/${task}/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

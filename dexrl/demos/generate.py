@@ -1,0 +1,132 @@
+"""Expert demonstrations: a policy's mean action with the paper's uniform action noise.
+
+The paper recorded its demonstrations with uniform noise of 0.1 rad added to
+the actuators at each step, to widen the states they cover (and made pen's
+with an RL expert). Here the noise U[-noise, noise] is added per action
+dimension per step to the policy's *normalized* mean action (in [-1, 1] units,
+before the env clips it and maps it to the actuator ranges), so 0.1 is 0.1 rad
+only for an actuator whose half-range is 1 rad. The actions recorded are the
+noisy ones sent to the env, unclipped. Only successful episodes are kept.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..envs import TASKS, check_task, make_env
+from ..policies import GaussianMLP, load_policy
+
+__all__ = ["GenerateResult", "GenerationFailed", "generate", "generate_demos", "initial_states"]
+
+
+class GenerationFailed(RuntimeError):
+    """The policy did not succeed often enough within max_attempts episodes."""
+
+
+@dataclass(frozen=True)
+class GenerateResult:
+    demos: list[dict]
+    attempted: int  # episodes rolled out, successful or not
+
+    @property
+    def returns(self) -> np.ndarray:
+        return np.array([d["rewards"].sum() for d in self.demos])
+
+
+def initial_states(env) -> list[dict]:
+    """Each simulation's current state as an init_state_dict: qpos, qvel and the task's state keys."""
+    model = env.batch.model
+    qpos, qvel = np.array(env._sim.qpos, np.float64), np.array(env._sim.qvel, np.float64)
+    fields = {}
+    for key, (field, name) in env.task.state_fields.items():
+        index = model.body(name).id if field.startswith("body") else model.site(name).id
+        fields[key] = np.array(env._fields[field][:, index], np.float64)
+    return [{"qpos": qpos[i], "qvel": qvel[i], **{k: v[i] for k, v in fields.items()}} for i in range(env.num_envs)]
+
+
+def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed: int = 0,
+             max_attempts: int | None = None, num_envs: int | None = None) -> GenerateResult:
+    """`episodes` successful episodes of the policy's mean action plus U[-noise, noise] action noise.
+
+    policy_net: a GaussianMLP, or a policy file load_policy reads (dexrl or mjrl).
+    Episodes run from fresh seeded resets to the horizon or the task's
+    termination (pen dropped), num_envs at a time (default min(2 * episodes,
+    64)), until enough succeed. If max_attempts episodes (default 20 *
+    episodes) give fewer than `episodes` successes, GenerationFailed (a
+    RuntimeError) is raised. Each demo holds observations (T, obs), actions
+    (T, act) as sent, rewards (T,) shaped, terminations and truncations (T,),
+    final_observation (obs,) and init_state_dict (the state at reset).
+    """
+    task_cls = TASKS[check_task(task)]
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if not np.isfinite(noise) or noise < 0:
+        raise ValueError(f"noise must be a finite number >= 0, got {noise!r}")
+    if not isinstance(policy_net, torch.nn.Module):
+        policy_net = load_policy(Path(policy_net), task_cls.obs_dim, task_cls.act_dim)
+    if isinstance(policy_net, GaussianMLP) and (policy_net.obs_dim, policy_net.act_dim) != (task_cls.obs_dim,
+                                                                                             task_cls.act_dim):
+        raise ValueError(f"policy takes observations of size {policy_net.obs_dim} and outputs actions of size "
+                         f"{policy_net.act_dim}; task {task} has {task_cls.obs_dim} and {task_cls.act_dim}")
+    num_envs = int(num_envs or min(2 * episodes, 64))
+    max_attempts = int(max_attempts or 20 * episodes)
+    env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed)
+    noise_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])  # apart from the env's generators
+    horizon, n = env.horizon, num_envs
+    demos: list[dict] = []
+    attempted = 0
+    while len(demos) < episodes:
+        if attempted >= max_attempts:
+            raise GenerationFailed(
+                f"the policy succeeded on {len(demos)} of {attempted} {task} episodes with noise {noise} "
+                f"(needed {episodes}); raise max_attempts or lower the noise, or check the policy is a {task} expert")
+        td = env.reset()
+        starts = initial_states(env)
+        obs = np.zeros((horizon + 1, n, task_cls.obs_dim))
+        act = np.zeros((horizon, n, task_cls.act_dim))
+        rew = np.zeros((horizon, n))
+        term, trunc, success = (np.zeros((horizon, n), bool) for _ in range(3))
+        ended = np.full(n, -1)  # step at which each episode ended
+        for t in range(horizon):
+            o = td["observation"]
+            obs[t] = o.numpy()
+            with torch.no_grad():
+                out = policy_net(o)
+            mean = out[0] if isinstance(out, tuple) else out  # GaussianMLP gives (loc, scale)
+            a = mean + torch.from_numpy(noise_rng.uniform(-noise, noise, mean.shape)).to(mean.dtype)
+            a = a.to(torch.float32)
+            act[t] = a.numpy()
+            td = env.step(td.set("action", a))["next"]
+            rew[t] = td["reward"][:, 0].numpy()
+            term[t], trunc[t] = td["terminated"][:, 0].numpy(), td["truncated"][:, 0].numpy()
+            success[t] = td["success"][:, 0].numpy()
+            obs[t + 1] = td["observation"].numpy()
+            ended[(ended < 0) & td["done"][:, 0].numpy()] = t
+            if (ended >= 0).all():
+                break
+        ended[ended < 0] = horizon - 1  # cannot happen: the horizon truncates
+        for i in range(n):
+            if attempted >= max_attempts or len(demos) >= episodes:
+                break
+            attempted += 1
+            last = ended[i]
+            if not success[last, i]:
+                continue
+            steps = slice(0, last + 1)
+            demos.append({
+                "observations": obs[steps, i].copy(), "actions": act[steps, i].copy(),
+                "rewards": rew[steps, i].copy(), "terminations": term[steps, i].copy(),
+                "truncations": trunc[steps, i].copy(), "final_observation": obs[last + 1, i].copy(),
+                "init_state_dict": starts[i],
+            })
+    return GenerateResult(demos, attempted)
+
+
+def generate_demos(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed: int = 0,
+                   max_attempts: int | None = None) -> list[dict]:
+    """The demos of :func:`generate` (see there)."""
+    return generate(task, policy_net, episodes, noise, seed, max_attempts).demos

@@ -1,0 +1,349 @@
+"""Demo files: dexrl HDF5 round trip, Minari datasets, refusals, expert generation and its CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import torch
+from shared_data import DOOR_DEMOS, expert, needs_shared
+
+from dexrl.cli.demos import run_generate
+from dexrl.config import GenerateConfig
+from dexrl.demos import (
+    DatasetNotFoundError,
+    check_replayable,
+    demo_file_attrs,
+    find_minari_dataset,
+    load_demos,
+    load_dexrl_demos,
+    load_minari_demos,
+    save_demos,
+)
+from dexrl.demos.generate import GenerationFailed, generate, generate_demos
+from dexrl.demos.replay import replay_demos
+from dexrl.envs import TASKS, make_env
+from dexrl.policies import GaussianMLP, load_policy
+
+DOOR = TASKS["door"]
+
+
+def fake_demo(rng, t, task=DOOR, final=True, flags=True):
+    d = {"observations": rng.normal(size=(t, task.obs_dim)), "actions": rng.uniform(-1.3, 1.3, (t, task.act_dim)),
+         "rewards": rng.normal(size=t),
+         "init_state_dict": {"qpos": rng.normal(size=30), "qvel": rng.normal(size=30),
+                             "door_body_pos": rng.normal(size=3)}}
+    if final:
+        d["final_observation"] = rng.normal(size=task.obs_dim)
+    if flags:
+        d["terminations"] = np.zeros(t, bool)
+        d["truncations"] = np.arange(t) == t - 1
+    return d
+
+
+def assert_same(a: dict, b: dict):
+    assert a.keys() == b.keys()
+    for k in a:
+        if k == "init_state_dict":
+            assert a[k].keys() == b[k].keys()
+            for s in a[k]:
+                assert np.array_equal(a[k][s], b[k][s]) and b[k][s].dtype == np.float64
+        else:
+            assert np.array_equal(a[k], b[k]), k
+            assert np.asarray(a[k]).dtype == np.asarray(b[k]).dtype, k
+
+
+# -- dexrl files ----------------------------------------------------------------
+def test_save_load_round_trip_is_exact(tmp_path):
+    rng = np.random.default_rng(0)
+    demos = [fake_demo(rng, t) for t in (5, 1, 12)]
+    path = save_demos(tmp_path / "sub" / "door.hdf5", demos, "door", metadata={"noise": 0.1, "note": [1, 2]})
+    back = load_dexrl_demos(path)
+    assert len(back) == 3
+    for a, b in zip(demos, back):
+        assert_same(a, b)
+    attrs = demo_file_attrs(path)
+    assert attrs["format"] == "dexrl-demos" and attrs["format_version"] == 1 and attrs["task"] == "door"
+    assert (attrs["obs_dim"], attrs["act_dim"], attrs["total_steps"], attrs["total_episodes"]) == (39, 28, 18, 3)
+    assert attrs["noise"] == 0.1 and attrs["note"] == "[1, 2]"
+    # the Minari layout, as another tool reads it
+    with h5py.File(path) as f:
+        ep = f["episode_0"]
+        assert ep["observations"].shape == (6, 39) and ep["actions"].shape == (5, 28)
+        assert np.array_equal(ep["observations"][5], demos[0]["final_observation"])
+        assert ep["infos/qpos"].shape == (1, 30) and ep.attrs["total_steps"] == 5
+    assert [len(d["actions"]) for d in load_demos(path, "door")] == [5, 1, 12]
+
+
+def test_demo_without_final_observation_or_flags(tmp_path):
+    rng = np.random.default_rng(1)
+    demo = fake_demo(rng, 4, final=False, flags=False)
+    (back,) = load_dexrl_demos(save_demos(tmp_path / "d.h5", [demo], "door"))
+    assert "final_observation" not in back  # the repeated last row is not passed off as a real observation
+    assert np.array_equal(back["observations"], demo["observations"])
+    assert not back["terminations"].any() and back["truncations"].tolist() == [False, False, False, True]
+
+
+@needs_shared
+def test_hand_dapg_demos_through_hdf5(tmp_path):
+    demos = load_demos(DOOR_DEMOS, "door")
+    path = save_demos(tmp_path / "door-human.hdf5", demos, "door")
+    back = load_demos(path, "door")
+    assert len(back) == 25
+    for a, b in zip(demos, back):
+        for k in ("observations", "actions", "rewards"):
+            assert np.array_equal(a[k], b[k])
+        assert all(np.array_equal(a["init_state_dict"][k], b["init_state_dict"][k]) for k in a["init_state_dict"])
+
+
+@needs_shared
+def test_wrong_sizes_are_refused(tmp_path):
+    path = save_demos(tmp_path / "door.hdf5", load_demos(DOOR_DEMOS, "door")[:2], "door")
+    with pytest.raises(ValueError, match=r"door\.hdf5 has observations of size 39 and actions of size 28; "
+                                         r"task hammer expects 46 and 26"):
+        load_demos(path, "hammer")
+
+
+def test_corrupt_hdf5_is_refused_naming_the_file(tmp_path):
+    rng = np.random.default_rng(2)
+    good = save_demos(tmp_path / "good.hdf5", [fake_demo(rng, 50)], "door").read_bytes()
+    junk = tmp_path / "junk.hdf5"
+    junk.write_bytes(b"this is not hdf5" * 100)
+    truncated = tmp_path / "truncated.hdf5"
+    truncated.write_bytes(good[: len(good) // 2])
+    for bad in (junk, truncated):
+        with pytest.raises(ValueError, match=rf"{bad.name}.*(not a readable HDF5|damaged)") as info:
+            load_demos(bad, "door")
+        assert "\n" not in str(info.value)
+
+
+def test_empty_and_missing_are_refused(tmp_path):
+    empty = tmp_path / "empty.hdf5"
+    with h5py.File(empty, "w") as f:
+        f.attrs["task"] = "door"
+    with pytest.raises(ValueError, match=r"empty\.hdf5 holds no episodes"):
+        load_demos(empty, "door")
+    with pytest.raises(FileNotFoundError, match=r"nope\.hdf5 does not exist"):
+        load_demos(tmp_path / "nope.hdf5", "door")
+    other = tmp_path / "demos.txt"
+    other.write_text("x")
+    with pytest.raises(ValueError, match=r"demos\.txt: unknown kind"):
+        load_demos(other, "door")
+    with pytest.raises(ValueError, match="no demos"):
+        save_demos(tmp_path / "none.hdf5", [], "door")
+
+
+def test_episode_layout_is_checked(tmp_path):
+    path = tmp_path / "bad.hdf5"
+    with h5py.File(path, "w") as f:
+        g = f.create_group("episode_0")
+        g["observations"] = np.zeros((4, 39))
+        g["actions"] = np.zeros((5, 28))
+        g["rewards"] = np.zeros(5)
+    with pytest.raises(ValueError, match=r"bad\.hdf5, episode_0: expected 6 observations"):
+        load_demos(path, "door")
+
+
+# -- Minari datasets ------------------------------------------------------------
+def make_minari(root, dataset_id, episodes, per_step_state=True):
+    """A small dataset as Minari lays it out (infos per step, T+1 rows; final observation kept)."""
+    data = root / dataset_id / "data"
+    data.mkdir(parents=True)
+    (data / "metadata.json").write_text(json.dumps({"dataset_id": dataset_id, "data_format": "hdf5"}))
+    with h5py.File(data / "main_data.hdf5", "w") as f:
+        for i, e in enumerate(episodes):
+            g = f.create_group(f"episode_{i}")
+            g.attrs["id"], g.attrs["total_steps"] = i, len(e["actions"])
+            g["observations"] = e["obs"].astype(np.float64)
+            g["actions"] = e["actions"].astype(np.float32)
+            g["rewards"] = e["rewards"]
+            g["terminations"] = np.zeros(len(e["actions"]), bool)
+            g["truncations"] = np.arange(len(e["actions"])) == len(e["actions"]) - 1
+            infos = g.create_group("infos")
+            infos["success"] = np.zeros(len(e["obs"]), bool)
+            if per_step_state:
+                for k, v in e["states"].items():
+                    infos[k] = v
+    return data / "main_data.hdf5"
+
+
+def minari_episode(rng, t):
+    return {"obs": rng.normal(size=(t + 1, 39)), "actions": rng.uniform(-1, 1, (t, 28)).astype(np.float32),
+            "rewards": rng.normal(size=t),
+            "states": {"qpos": rng.normal(size=(t + 1, 30)), "qvel": rng.normal(size=(t + 1, 30)),
+                       "door_body_pos": rng.normal(size=(t + 1, 3))}}
+
+
+def test_minari_reader(tmp_path, monkeypatch):
+    rng = np.random.default_rng(3)
+    eps = [minari_episode(rng, t) for t in (7, 3)]
+    file = make_minari(tmp_path / "data", "D4RL/door/human-v2", eps)
+    monkeypatch.setenv("DEXRL_DATA_DIR", str(tmp_path / "data"))
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "elsewhere"))
+    assert find_minari_dataset("D4RL/door/human-v2") == file
+    for demos in (load_demos("D4RL/door/human-v2", "door"), load_minari_demos("D4RL/door/human-v2"),
+                  load_demos(file, "door"), load_demos(tmp_path / "data" / "D4RL/door/human-v2", "door")):
+        assert len(demos) == 2
+        for d, e in zip(demos, eps):
+            assert np.array_equal(d["observations"], e["obs"][:-1]) and d["observations"].dtype == np.float64
+            assert np.array_equal(d["final_observation"], e["obs"][-1])
+            assert np.array_equal(d["actions"], e["actions"].astype(np.float64))
+            assert np.array_equal(d["rewards"], e["rewards"])
+            assert d["truncations"][-1] and not d["terminations"].any()
+            assert {k: v.tolist() for k, v in d["init_state_dict"].items() if k != "success"} == {
+                k: v[0].tolist() for k, v in e["states"].items()}
+    assert set(load_demos("D4RL/door/human-v2", "door")[0]["init_state_dict"]) == {"qpos", "qvel", "door_body_pos"}
+    with pytest.raises(ValueError, match=r"main_data\.hdf5 has observations of size 39 and actions of size 28; "
+                                         r"task hammer expects 46 and 26"):
+        load_demos("D4RL/door/human-v2", "hammer")
+
+
+def test_minari_dataset_without_state_cannot_be_replayed(tmp_path, monkeypatch):
+    rng = np.random.default_rng(4)
+    make_minari(tmp_path, "D4RL/door/expert-v2", [minari_episode(rng, 3)], per_step_state=False)
+    monkeypatch.setenv("DEXRL_DATA_DIR", str(tmp_path))
+    demos = load_demos("D4RL/door/expert-v2", "door")
+    assert demos[0]["init_state_dict"] is None
+    with pytest.raises(ValueError, match=r"cannot replay D4RL/door/expert-v2: 1 of 1 demos .* no initial state"):
+        check_replayable(demos, "D4RL/door/expert-v2")
+
+
+@pytest.mark.parametrize("minari_module", ["missing", "offline"])
+def test_missing_dataset_fails_clearly(tmp_path, monkeypatch, minari_module):
+    monkeypatch.setenv("DEXRL_DATA_DIR", str(tmp_path / "dexrl"))
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    calls = []
+    if minari_module == "missing":
+        monkeypatch.setitem(sys.modules, "minari", None)  # import minari raises ImportError
+    else:
+        def download_dataset(dataset_id, force_download=False):
+            calls.append(dataset_id)
+            raise ConnectionError("Failed to resolve 'huggingface.co'")
+
+        monkeypatch.setitem(sys.modules, "minari", types.SimpleNamespace(download_dataset=download_dataset))
+    with pytest.raises(DatasetNotFoundError) as info:
+        load_demos("D4RL/hammer/human-v2", "hammer")
+    message = str(info.value)
+    assert "\n" not in message
+    assert "Minari dataset D4RL/hammer/human-v2 not found" in message
+    for root in ("dexrl", "minari", "home/.minari/datasets"):
+        assert str(tmp_path / root / "D4RL/hammer/human-v2/data/main_data.hdf5") in message
+    assert "pip install" in message and "minari download D4RL/hammer/human-v2" in message
+    assert "DEXRL_DATA_DIR" in message
+    if minari_module == "missing":
+        assert "not installed" in message
+    else:
+        assert calls == ["D4RL/hammer/human-v2"] and "ConnectionError: Failed to resolve" in message
+
+
+def test_minari_download_then_found(tmp_path, monkeypatch):
+    rng = np.random.default_rng(5)
+    monkeypatch.delenv("DEXRL_DATA_DIR", raising=False)
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+
+    def download_dataset(dataset_id, force_download=False):
+        make_minari(tmp_path, dataset_id, [minari_episode(rng, 2)])
+
+    monkeypatch.setitem(sys.modules, "minari", types.SimpleNamespace(download_dataset=download_dataset))
+    assert len(load_demos("D4RL/door/human-v2", "door")) == 1
+
+
+# -- expert demonstrations ------------------------------------------------------
+@needs_shared
+def test_generate_hammer_expert_demos_replay_exactly(tmp_path):
+    net = load_policy(expert("hammer"), 46, 26)
+    result = generate("hammer", net, episodes=3, noise=0.1, seed=0)
+    demos = result.demos
+    assert len(demos) == 3 and result.attempted >= 3
+    for d in demos:
+        assert len(d["actions"]) == len(d["observations"]) == len(d["rewards"]) == 200
+        assert d["truncations"][-1] and not d["terminations"].any()
+        assert set(d["init_state_dict"]) == {"qpos", "qvel", "board_pos"}
+        with torch.no_grad():
+            mean = net(torch.as_tensor(d["observations"], dtype=torch.float32))[0].double().numpy()
+        gap = np.abs(d["actions"] - mean)
+        assert gap.max() <= 0.1 + 1e-5 and gap.max() > 0.09  # the noise is there, and bounded
+    boards = np.array([d["init_state_dict"]["board_pos"][2] for d in demos])
+    assert len(set(boards)) == 3 and ((0.1 <= boards) & (boards <= 0.25)).all()  # fresh reset draws
+    replay = replay_demos("hammer", demos)
+    assert np.abs(replay.ratios - 1).max() <= 1e-6
+    # all successful: re-run from the recorded states in a fresh env, read success at the end
+    env = make_env("hammer", num_envs=3, seed=123)
+    env.reset()
+    init = [d["init_state_dict"] for d in demos]
+    td = env.reset_to_state(np.stack([s["qpos"] for s in init]), np.stack([s["qvel"] for s in init]),
+                            board_pos=np.stack([s["board_pos"] for s in init]))
+    for t in range(200):
+        action = torch.as_tensor(np.stack([d["actions"][t] for d in demos]), dtype=torch.float32)
+        td = env.step(td.set("action", action))["next"]
+    assert td["success"].all() and td["truncated"].all()
+    path = save_demos(tmp_path / "hammer.hdf5", demos, "hammer")
+    for a, b in zip(demos, load_demos(path, "hammer")):
+        assert_same(a, b)
+    with pytest.raises(ValueError, match=r"hammer\.hdf5 has observations of size 46 .* task door expects 39"):
+        load_demos(path, "door")
+    assert np.array_equal(generate_demos("hammer", net, episodes=3, noise=0.1, seed=0)[2]["actions"],
+                          demos[2]["actions"])  # a seed fixes the demos
+
+
+def test_policy_that_never_succeeds_is_refused():
+    net = GaussianMLP(46, 26)  # untrained: never hammers the nail in
+    with pytest.raises(GenerationFailed, match=r"succeeded on 0 of 4 hammer episodes .*needed 2"):
+        generate("hammer", net, episodes=2, noise=0.1, seed=0, max_attempts=4)
+    with pytest.raises(ValueError, match="task door has 39 and 28"):
+        generate("door", net, episodes=1)
+
+
+def _run(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "dexrl.cli.demos", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)
+
+
+@needs_shared
+def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
+    p = _run("generate", "task=hammer", f"policy={expert('hammer')}", "episodes=2", "noise=0.1", "seed=1",
+             cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.strip().splitlines()
+    assert lines[-1].startswith("path=") and lines[-2] == "success_rate=1.0000"
+    path = lines[-1].split("=", 1)[1]
+    (written,) = tmp_path.glob("outputs/demos/generate/hammer/*/hammer-expert-v0.hdf5")
+    assert written.resolve() == Path(path)
+    demos = load_demos(path, "hammer")
+    assert len(demos) == 2 and all(len(d["actions"]) == 200 for d in demos)
+    assert float(lines[-3].split("=")[1]) == pytest.approx(np.mean([d["rewards"].sum() for d in demos]), abs=0.01)
+    attrs = demo_file_attrs(path)
+    assert attrs["noise"] == 0.1 and attrs["seed"] == 1 and attrs["policy"] == str(expert("hammer"))
+    # the replay tool accepts it, and the returns match
+    r = _run("replay", "task=hammer", f"path={path}", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "median_ratio=1.0000"
+    # an explicit out= (in process: no second start-up), and a clear error for a policy of the wrong task
+    out = tmp_path / "mine" / "h.hdf5"
+    config = GenerateConfig(task="hammer", policy=str(expert("hammer")), episodes=1, seed=2, out=str(out))
+    assert run_generate(config, tmp_path / "unused")[0] == out and len(load_demos(out, "hammer")) == 1
+    with pytest.raises(ValueError, match="policy .* takes observations of size 46, the task gives 39"):
+        run_generate(GenerateConfig(task="door", policy=str(expert("hammer")), out=str(tmp_path / "x.hdf5")),
+                     tmp_path)
+    assert not (tmp_path / "x.hdf5").exists() and not (tmp_path / "unused").exists()
+
+
+def test_replay_cli_names_a_missing_dataset(tmp_path):
+    env = {**os.environ, "DEXRL_DATA_DIR": str(tmp_path / "data"), "MINARI_DATASETS_PATH": str(tmp_path / "m"),
+           "HOME": str(tmp_path)}
+    script = ("import sys; sys.modules['minari'] = None; "  # as if minari were not installed
+              "from dexrl.cli.demos import main; sys.argv[0] = 'dexrl-demos'; main()")
+    p = subprocess.run([sys.executable, "-c", script,
+                        "replay", "task=door", "path=D4RL/door/human-v2"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 2, p.stderr
+    assert "dexrl-demos replay: error: Minari dataset D4RL/door/human-v2 not found" in p.stderr
+    assert "minari download D4RL/door/human-v2" in p.stderr
