@@ -2,9 +2,9 @@
 # (schema: dexrl.config.GenerateConfig)
 defaults:
   - generate_schema
+  - task: hammer
   - _self_
 
-task: hammer
 policy: ???
 episodes: 25
 noise: 0.1
@@ -13,6 +13,6 @@ out: ""
 
 hydra:
   run:
-    dir: outputs/demos/generate/${task}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: outputs/demos/generate/${task.name}/${now:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false

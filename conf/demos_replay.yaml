@@ -1,9 +1,9 @@
 # dexrl-demos replay: replay recorded demos in the env (schema: dexrl.config.ReplayConfig)
 defaults:
   - replay_schema
+  - task: door
   - _self_
 
-task: door
 path: ???
 skip: 0
 

@@ -14,18 +14,23 @@ from hydra.core.config_store import ConfigStore
 
 
 @dataclass
+class TaskConfig:
+    name: str = "door"
+    mass_scale: Any = 1.0  # a number, or [low, high] drawn at every reset (ensemble training)
+    size_scale: Any = 1.0
+
+
+@dataclass
 class EvalConfig:
     """dexrl-eval: roll out a policy with its mean action."""
 
-    task: str = "door"
+    task: TaskConfig = field(default_factory=TaskConfig)
     policy: str = "???"  # a dexrl policy/checkpoint or an mjrl pickle
     episodes: int = 100
     seed: int = 0
     reward: str = "shaped"
     num_envs: int = 0  # 0: min(episodes, 100)
     threads: int = 0  # MuJoCo threads, 0: all cores
-    mass_scale: Any = 1.0  # a number, or [low, high]
-    size_scale: Any = 1.0
     stochastic: bool = False  # sample actions instead of the mean
     torch_threads: int = 1
 
@@ -34,7 +39,7 @@ class EvalConfig:
 class ReplayConfig:
     """dexrl-demos replay: re-run recorded demonstrations' actions in the env."""
 
-    task: str = "door"
+    task: TaskConfig = field(default_factory=TaskConfig)
     path: str = "???"  # a hand_dapg pickle, a dexrl/Minari HDF5 file, or a Minari dataset id (D4RL/door/human-v2)
     skip: int = 0  # leading steps left out of both returns (recordings start before init_state_dict)
 
@@ -43,7 +48,7 @@ class ReplayConfig:
 class GenerateConfig:
     """dexrl-demos generate: successful episodes of an expert's mean action plus uniform action noise."""
 
-    task: str = "hammer"
+    task: TaskConfig = field(default_factory=lambda: TaskConfig("hammer"))
     policy: str = "???"  # a dexrl policy/checkpoint or an mjrl pickle
     episodes: int = 25  # successful episodes kept
     noise: float = 0.1  # U[-noise, noise] added to each normalized action dimension at each step
@@ -51,13 +56,6 @@ class GenerateConfig:
     out: str = ""  # the HDF5 file to write; "": <run folder>/<task>-expert-v0.hdf5
     max_attempts: int = 0  # episodes rolled out at most; 0: 20 * episodes
     torch_threads: int = 1
-
-
-@dataclass
-class TaskConfig:
-    name: str = "door"
-    mass_scale: Any = 1.0  # a number, or [low, high] drawn at every reset (ensemble training)
-    size_scale: Any = 1.0
 
 
 @dataclass

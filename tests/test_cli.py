@@ -65,7 +65,7 @@ def test_eval_refuses_bad_policies_clearly(tmp_path):
     assert wrong.returncode == 2
     assert "takes observations of size 39, the task gives 45" in wrong.stderr
     task = run("dexrl.cli.eval", "task=drawer", f"policy={expert('door')}", cwd=tmp_path)
-    assert "unknown task 'drawer'; valid tasks: relocate, pen, door, hammer" in task.stderr
+    assert "Could not find 'task/drawer'" in task.stderr and "Available options in 'task'" in task.stderr
     mandatory = run("dexrl.cli.eval", "task=door", cwd=tmp_path)
     assert mandatory.returncode == 2 and "missing mandatory value: policy" in mandatory.stderr
     assert not list(tmp_path.glob("outputs/eval/*/*/episodes.json"))
@@ -73,7 +73,7 @@ def test_eval_refuses_bad_policies_clearly(tmp_path):
 
 def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):
     p = run("dexrl.cli.demos", "replya", cwd=tmp_path)
-    assert p.returncode == 2 and "expected a command (replay), got 'replya'" in p.stderr
+    assert p.returncode == 2 and "expected a command (replay, generate), got 'replya'" in p.stderr
     bad = tmp_path / "bad.pickle"
     bad.write_bytes(b"not a pickle")
     p = run("dexrl.cli.demos", "replay", "task=door", f"path={bad}", cwd=tmp_path)

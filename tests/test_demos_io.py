@@ -16,7 +16,7 @@ import torch
 from shared_data import DOOR_DEMOS, expert, needs_shared
 
 from dexrl.cli.demos import run_generate
-from dexrl.config import GenerateConfig
+from dexrl.config import GenerateConfig, TaskConfig
 from dexrl.demos import (
     DatasetNotFoundError,
     check_replayable,
@@ -328,10 +328,10 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
     assert r.stdout.strip().splitlines()[-1] == "median_ratio=1.0000"
     # an explicit out= (in process: no second start-up), and a clear error for a policy of the wrong task
     out = tmp_path / "mine" / "h.hdf5"
-    config = GenerateConfig(task="hammer", policy=str(expert("hammer")), episodes=1, seed=2, out=str(out))
+    config = GenerateConfig(task=TaskConfig("hammer"), policy=str(expert("hammer")), episodes=1, seed=2, out=str(out))
     assert run_generate(config, tmp_path / "unused")[0] == out and len(load_demos(out, "hammer")) == 1
     with pytest.raises(ValueError, match="policy .* takes observations of size 46, the task gives 39"):
-        run_generate(GenerateConfig(task="door", policy=str(expert("hammer")), out=str(tmp_path / "x.hdf5")),
+        run_generate(GenerateConfig(task=TaskConfig("door"), policy=str(expert("hammer")), out=str(tmp_path / "x.hdf5")),
                      tmp_path)
     assert not (tmp_path / "x.hdf5").exists() and not (tmp_path / "unused").exists()
 

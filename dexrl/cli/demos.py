@@ -31,9 +31,9 @@ from ._hydra import CONF_DIR, friendly_errors
 @friendly_errors("dexrl-demos replay")
 def _replay(cfg) -> None:
     config: ReplayConfig = OmegaConf.to_object(cfg)
-    demos = load_demos(config.path, config.task)
+    demos = load_demos(config.path, config.task.name)
     check_replayable(demos, config.path)
-    result = replay_demos(config.task, demos, skip=config.skip)
+    result = replay_demos(config.task.name, demos, skip=config.skip)
     print(f"{'demo':>4} {'recorded':>10} {'replayed':>10} {'ratio':>7}")
     for i, (rec, rep, ratio) in enumerate(zip(result.recorded, result.replayed, result.ratios)):
         print(f"{i:>4} {rec:>10.1f} {rep:>10.1f} {ratio:>7.4f}")
@@ -43,15 +43,15 @@ def _replay(cfg) -> None:
 def run_generate(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateResult]:
     """Generate the demos and write them (to config.out, or run_dir/<task>-expert-v0.hdf5)."""
     torch.set_num_threads(config.torch_threads)
-    out = Path(config.out) if config.out else run_dir / f"{config.task}-expert-v0.hdf5"
+    out = Path(config.out) if config.out else run_dir / f"{config.task.name}-expert-v0.hdf5"
     try:
-        result = generate(config.task, config.policy, config.episodes, config.noise, config.seed,
+        result = generate(config.task.name, config.policy, config.episodes, config.noise, config.seed,
                           max_attempts=config.max_attempts or None)
     except GenerationFailed as e:  # a user error: the wrong policy, or too much noise
         raise ValueError(str(e)) from None
     metadata = {"source": "dexrl-demos generate", "policy": str(config.policy), "noise": config.noise,
                 "seed": config.seed, "episodes_attempted": result.attempted}
-    return save_demos(out, result.demos, config.task, metadata), result
+    return save_demos(out, result.demos, config.task.name, metadata), result
 
 
 @friendly_errors("dexrl-demos generate")

@@ -24,13 +24,14 @@ def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:
     torch.set_num_threads(cfg.torch_threads)
     if cfg.episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {cfg.episodes}")
-    task = TASKS[check_task(cfg.task)]
+    task = TASKS[check_task(cfg.task.name)]
     net = load_policy(cfg.policy, task.obs_dim, task.act_dim)
     num_envs = cfg.num_envs or min(cfg.episodes, 100)
-    env = make_env(cfg.task, num_envs=num_envs, reward=cfg.reward, seed=cfg.seed, threads=cfg.threads,
-                   mass_scale=cfg.mass_scale, size_scale=cfg.size_scale)
+    env = make_env(cfg.task.name, num_envs=num_envs, reward=cfg.reward, seed=cfg.seed, threads=cfg.threads,
+                   mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
     stats = evaluate(env, make_actor(net), cfg.episodes, stochastic=cfg.stochastic)
-    result = {"task": cfg.task, "policy": str(cfg.policy), "episodes": cfg.episodes, "seed": cfg.seed,
+    result = {"task": cfg.task.name, "mass_scale": cfg.task.mass_scale, "size_scale": cfg.task.size_scale,
+              "policy": str(cfg.policy), "episodes": cfg.episodes, "seed": cfg.seed,
               "success_rate": stats.success_rate, "mean_return": stats.mean_return,
               "per_episode": stats.as_records()}
     out_dir.mkdir(parents=True, exist_ok=True)
