@@ -1,6 +1,6 @@
 """Typed configs: one dataclass per Hydra group, registered as schemas.
 
-Hydra checks every key and type against these at start, so a misspelt key or a
+The CLI registers them with Hydra (dexrl.cli._hydra), which checks every key and type against them at start, so a misspelt key or a
 wrong type fails before any work. The experiment and tools take these plain
 dataclasses, so they run from Python without Hydra:
 
@@ -9,8 +9,6 @@ dataclasses, so they run from Python without Hydra:
 
 from dataclasses import dataclass, field
 from typing import Any, Optional
-
-from hydra.core.config_store import ConfigStore
 
 
 @dataclass
@@ -125,10 +123,3 @@ class ExperimentConfig:
     resume: bool = False
     wandb: bool = True  # an offline W&B run in the run folder (wandb sync later)
     progress: bool = True
-
-
-def register_configs() -> None:
-    cs = ConfigStore.instance()
-    cs.store(name="eval_schema", node=EvalConfig)
-    cs.store(name="replay_schema", node=ReplayConfig)
-    cs.store(name="generate_schema", node=GenerateConfig)

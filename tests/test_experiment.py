@@ -14,8 +14,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from shared_data import DOOR_DEMOS, needs_shared
 
-from dexrl.cli._hydra import CONF_DIR
-from dexrl.cli.train import register_experiment_configs
+from dexrl.cli._hydra import CONF_DIR, register_configs
 from dexrl.experiment import Experiment, ExperimentConfig
 from dexrl.experiment.experiment import first_iteration_reaching, validate
 
@@ -25,7 +24,7 @@ TINY = ["trajectories_per_iter=4", "num_envs=4", "eval.episodes=2", "eval.every=
 
 
 def composed(*overrides) -> ExperimentConfig:
-    register_experiment_configs()
+    register_configs()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name="config", overrides=list(overrides))
     return OmegaConf.to_object(cfg)

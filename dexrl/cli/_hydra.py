@@ -5,7 +5,10 @@ import os
 import sys
 from pathlib import Path
 
+from hydra.core.config_store import ConfigStore
 from omegaconf.errors import OmegaConfBaseException
+
+from ..config import EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig
 
 CONF_DIR = Path(os.environ.get("DEXRL_CONF", Path(__file__).resolve().parents[2] / "conf"))
 
@@ -29,3 +32,13 @@ def friendly_errors(prog: str):
         return run
 
     return wrap
+
+
+def register_configs() -> None:
+    """The dataclass schemas that conf/'s YAML files name in their defaults lists."""
+    cs = ConfigStore.instance()
+    cs.store(name="experiment_schema", node=ExperimentConfig)
+    cs.store(group="algo", name="policy_gradient_schema", node=PolicyGradientConfig)
+    cs.store(name="eval_schema", node=EvalConfig)
+    cs.store(name="replay_schema", node=ReplayConfig)
+    cs.store(name="generate_schema", node=GenerateConfig)

@@ -21,11 +21,11 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from ..config import GenerateConfig, ReplayConfig, register_configs
+from ..config import GenerateConfig, ReplayConfig
 from ..demos import check_replayable, load_demos, save_demos
 from ..demos.generate import GenerateResult, GenerationFailed, generate
 from ..demos.replay import replay_demos
-from ._hydra import CONF_DIR, friendly_errors
+from ._hydra import CONF_DIR, friendly_errors, register_configs
 
 
 @friendly_errors("dexrl-demos replay")

@@ -13,11 +13,11 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from ..config import EvalConfig, register_configs
+from ..config import EvalConfig
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
 from ..policies import load_policy, make_actor
-from ._hydra import CONF_DIR, friendly_errors
+from ._hydra import CONF_DIR, friendly_errors, register_configs
 
 
 def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:

@@ -11,18 +11,11 @@ change it); resume=true continues the run in it from its latest checkpoint.
 from pathlib import Path
 
 import hydra
-from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from ..experiment import Experiment, ExperimentConfig, PolicyGradientConfig
-from ._hydra import CONF_DIR, friendly_errors
-
-
-def register_experiment_configs() -> None:
-    cs = ConfigStore.instance()
-    cs.store(name="experiment_schema", node=ExperimentConfig)
-    cs.store(group="algo", name="policy_gradient_schema", node=PolicyGradientConfig)
+from ..experiment import Experiment, ExperimentConfig
+from ._hydra import CONF_DIR, friendly_errors, register_configs
 
 
 @friendly_errors("dexrl")
@@ -35,7 +28,7 @@ def _main(cfg) -> dict:
 
 
 def main() -> None:
-    register_experiment_configs()
+    register_configs()
     hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")(_main)()
 
 
