@@ -11,6 +11,7 @@ seed: 0
 iterations: 100
 trajectories_per_iter: 200  # the paper's N trajectories per iteration
 num_envs: 0                 # simulations stepped together; 0: trajectories_per_iter
+threads: ${oc.env:DEXRL_THREADS,0}  # MuJoCo threads, 0: all cores (sweep launchers set DEXRL_THREADS)
 eval:
   every: 5
   episodes: 100             # the paper scores success on 100 trajectories

@@ -3,29 +3,68 @@
 import functools
 import os
 import sys
+import traceback
 from pathlib import Path
+from typing import Optional
 
 from hydra.core.config_store import ConfigStore
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from ..config import EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig
+from ..config import DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig
 
 CONF_DIR = Path(os.environ.get("DEXRL_CONF", Path(__file__).resolve().parents[2] / "conf"))
 
 # errors a user can fix: bad input files, sizes, values
 USER_ERRORS = (ValueError, FileNotFoundError, TypeError, KeyError, OmegaConfBaseException)
+FAILURE_FILE = "error.txt"  # a failed sweep job's error, in its run folder (dexrl-report lists it)
+
+
+def threads_per_job(n_jobs: int) -> int:
+    """MuJoCo threads for each of n_jobs runs side by side (joblib's n_jobs: -1 one per core)."""
+    cores = len(os.sched_getaffinity(0))
+    jobs = n_jobs if n_jobs > 0 else max(1, cores + 1 + n_jobs)
+    return max(1, cores // jobs)
+
+
+# at import, so that a sweep's worker processes, which import the entry point, know it too
+OmegaConf.register_new_resolver("dexrl.threads_per_job", threads_per_job, replace=True)
+
+
+def _sweep_failure_file() -> Optional[Path]:
+    """Where this job records its error if it is one job of a sweep (-m), else None."""
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return None
+    return Path(HydraConfig.get().runtime.output_dir) / FAILURE_FILE
 
 
 def friendly_errors(prog: str):
-    """Print 'prog: error: message' and exit 2 for a user error, before any work is lost."""
+    """Print 'prog: error: message' and exit 2 for a user error, before any work is lost.
+
+    In a sweep, a job's error is written to error.txt in its run folder and
+    raised instead, so that Hydra marks that job failed and runs the others.
+    """
 
     def wrap(fn):
         @functools.wraps(fn)
         def run(*args, **kwargs):
+            failure = _sweep_failure_file()
+            if failure is not None:
+                failure.unlink(missing_ok=True)
             try:
                 return fn(*args, **kwargs)
-            except USER_ERRORS as e:
-                message = e.args[0] if isinstance(e, KeyError) and e.args else str(e).splitlines()[0]
+            except Exception as e:
+                message = e.args[0] if isinstance(e, KeyError) and e.args else (str(e).splitlines() or [""])[0]
+                message = message or type(e).__name__
+                if failure is not None:
+                    failure.parent.mkdir(parents=True, exist_ok=True)
+                    failure.write_text(f"{message}\n\n{traceback.format_exc()}")
+                    print(f"{prog}: error in {failure.parent}: {message}", file=sys.stderr)
+                    raise
+                if not isinstance(e, USER_ERRORS):
+                    raise
                 print(f"{prog}: error: {message}", file=sys.stderr)
                 sys.exit(2)
 
@@ -39,6 +78,7 @@ def register_configs() -> None:
     cs = ConfigStore.instance()
     cs.store(name="experiment_schema", node=ExperimentConfig)
     cs.store(group="algo", name="policy_gradient_schema", node=PolicyGradientConfig)
+    cs.store(group="algo", name="ddpg_schema", node=DDPGConfig)
     cs.store(name="eval_schema", node=EvalConfig)
     cs.store(name="replay_schema", node=ReplayConfig)
     cs.store(name="generate_schema", node=GenerateConfig)

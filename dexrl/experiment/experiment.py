@@ -8,6 +8,10 @@ Iteration k (1-based) is the k-th RL iteration; its train/success_rate is that
 of its own sampled, stochastic episodes, drawn before its update (the paper's
 measure). Iteration 0 is the policy after BC pretraining. The experiment never
 sees Hydra: it takes an ExperimentConfig and a run folder.
+
+resume=true continues from the latest checkpoint, starts afresh in a folder
+without one, and returns the saved summary, doing nothing, of a run that already
+ended at the requested iteration: a re-run sweep skips finished runs.
 """
 
 import json
@@ -29,7 +33,7 @@ from ..config import ExperimentConfig, PolicyGradientConfig
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
-RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress"})
+RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress", "threads"})  # threads: same results
 
 
 def first_iteration_reaching(history: list[dict], key: str, goal: float = SUCCESS_GOAL) -> Optional[int]:
@@ -38,6 +42,11 @@ def first_iteration_reaching(history: list[dict], key: str, goal: float = SUCCES
         if row["iteration"] >= 1 and key in row and row[key] >= goal:
             return row["iteration"]
     return None
+
+
+def planned_iterations(cfg: ExperimentConfig) -> int:
+    """The iteration a run of cfg ends at (behaviour cloning alone: 0)."""
+    return cfg.iterations if cfg.algo.rl else 0
 
 
 def validate(cfg: ExperimentConfig) -> None:
@@ -78,6 +87,9 @@ class Experiment:
         if resume_from is not None and not cfg.resume:
             raise ValueError(f"run folder {self.run_dir} already holds checkpoints: pass resume=true to continue "
                              "it, or choose another run folder")
+        self.finished = self._finished_summary() if cfg.resume else None
+        if self.finished is not None:
+            return  # nothing left to do: run() returns the saved summary
         self.run_dir.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(cfg.torch_threads)
         torch.manual_seed(cfg.seed)
@@ -110,6 +122,17 @@ class Experiment:
         if changed:
             raise ValueError(f"resume=true in {self.run_dir}, but the config differs from the saved one in: "
                              f"{', '.join(changed)} (only {', '.join(sorted(free))} may change)")
+
+    def _finished_summary(self) -> Optional[dict]:
+        """The saved summary if this run already ended at the requested iteration, else None."""
+        try:
+            summary = json.loads((self.run_dir / "summary.json").read_text())
+        except (OSError, ValueError):
+            return None
+        if not isinstance(summary, dict) or summary.get("iterations") != planned_iterations(self.cfg):
+            return None
+        self._check_same_run()
+        return summary
 
     def _load_demos(self) -> Optional[list[dict]]:
         cfg = self.cfg
@@ -155,6 +178,8 @@ class Experiment:
         return self.iteration == self.cfg.iterations or (every > 0 and self.iteration % every == 0)
 
     def run(self) -> dict:
+        if self.finished is not None:
+            return self.finished
         cfg = self.cfg
         if not self.started:
             start = time.perf_counter()
@@ -164,7 +189,7 @@ class Experiment:
             self.started = True
             self._record(metrics)
             self.checkpoint()
-        iterations = cfg.iterations if cfg.algo.rl else 0
+        iterations = planned_iterations(cfg)
         bar = tqdm(total=iterations, initial=self.iteration, disable=not cfg.progress, desc=cfg.task.name,
                    dynamic_ncols=True)
         while self.iteration < iterations:

@@ -1,0 +1,98 @@
+"""Sweeps: the shipped launchers run jobs with their share of the cores, a failed job loses no other
+job's results, and a sweep run again with resume=true skips the runs that finished."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from dexrl.cli._hydra import CONF_DIR, register_configs, threads_per_job
+from dexrl.experiment import Experiment
+
+REPO = Path(__file__).resolve().parents[1]
+BUDGET = ["iterations=1", "trajectories_per_iter=2", "num_envs=2", "eval.episodes=2", "eval.every=1", "wandb=false",
+          "progress=false"]
+TINY = ["task=door", "algo=npg", *BUDGET]
+
+
+def composed(*overrides, hydra=False):
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides), return_hydra_config=hydra)
+
+
+def sweep(*args, sweep_dir):
+    return subprocess.run([sys.executable, "-m", "dexrl.cli.train", "-m", *args, f"hydra.sweep.dir={sweep_dir}"],
+                          cwd=REPO, capture_output=True, text=True, timeout=600)
+
+
+def test_threads_per_job_shares_the_cores(monkeypatch):
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: set(range(8)))
+    assert [threads_per_job(n) for n in (1, 2, 3, -1, -2, 16)] == [8, 4, 2, 1, 1, 1]
+
+
+@pytest.mark.parametrize("launcher,target,threads", [
+    ("parallel", "hydra_joblib_launcher.joblib_launcher.JoblibLauncher", str(threads_per_job(-1))),
+    ("slurm", "hydra_submitit_launcher.submitit_launcher.SlurmLauncher", "4"),
+    ("local", "hydra_submitit_launcher.submitit_launcher.LocalLauncher", "1"),
+])
+def test_launcher_configs_compose(launcher, target, threads):
+    cfg = composed(f"hydra/launcher={launcher}", hydra=True)
+    assert cfg.hydra.launcher._target_ == f"hydra_plugins.{target}"
+    assert cfg.hydra.job.env_set.DEXRL_THREADS == threads
+    if launcher == "slurm":
+        assert cfg.hydra.launcher.timeout_min == 720 and cfg.hydra.launcher.max_num_timeout == 3
+
+
+def test_threads_come_from_the_launchers_variable(monkeypatch):
+    assert OmegaConf.to_object(composed()).threads == 0
+    monkeypatch.setenv("DEXRL_THREADS", "3")
+    assert OmegaConf.to_object(composed()).threads == 3
+
+
+def test_resume_skips_a_finished_run_and_extends_a_shorter_one(tmp_path):
+    run = tmp_path / "run"
+    first = Experiment(OmegaConf.to_object(composed(*TINY, "threads=1")), run).run()
+    saved = (run / "summary.json").read_text()
+    metrics = (run / "metrics" / "scalars" / "env_steps.csv").read_text()
+    again = Experiment(OmegaConf.to_object(composed(*TINY, "threads=2", "resume=true")), run)
+    assert again.run() == first
+    assert (run / "summary.json").read_text() == saved
+    assert (run / "metrics" / "scalars" / "env_steps.csv").read_text() == metrics
+    longer = Experiment(OmegaConf.to_object(composed(*TINY, "iterations=2", "resume=true")), run).run()
+    assert longer["iterations"] == 2 and longer["env_steps"] == 2 * 2 * 200
+    with pytest.raises(ValueError, match="config differs from the saved one in: seed"):
+        Experiment(OmegaConf.to_object(composed(*TINY, "iterations=2", "resume=true", "seed=1")), run)
+
+
+def test_joblib_sweep_keeps_the_others_results_when_a_job_fails_and_a_rerun_skips_them(tmp_path):
+    """dapg fails at start (no demo file); npg, in parallel, finishes. The rerun skips npg."""
+    args = ["task=door", "algo=npg,dapg", "demos.path=/nowhere/demos.pickle", *BUDGET]
+    p = sweep("hydra/launcher=parallel", *args, sweep_dir=tmp_path)
+    assert p.returncode != 0
+    assert "dexrl: error in" in p.stderr and "demo file /nowhere/demos.pickle does not exist" in p.stderr
+    done, failed = tmp_path / "door-npg-shaped" / "seed0", tmp_path / "door-dapg-shaped" / "seed0"
+    summary = json.loads((done / "summary.json").read_text())
+    assert summary["iterations"] == 1 and summary["env_steps"] == 2 * 200
+    assert json.loads((done / "config.json").read_text())["threads"] == threads_per_job(-1)
+    assert (failed / "error.txt").read_text().startswith("demo file /nowhere/demos.pickle does not exist\n")
+    assert not (failed / "summary.json").exists()
+
+    saved = (done / "summary.json").read_text()
+    again = sweep(*args, "resume=true", sweep_dir=tmp_path)
+    assert again.returncode != 0 and (failed / "error.txt").is_file()
+    assert (done / "summary.json").read_text() == saved
+    assert f"env_steps=400 wall_time_s={summary['wall_time_s']}" in again.stdout  # the saved summary, not a rerun
+
+
+def test_submitit_local_launcher_runs_a_job(tmp_path):
+    p = sweep("hydra/launcher=local", *TINY, sweep_dir=tmp_path)
+    assert p.returncode == 0, p.stderr
+    run = tmp_path / "door-npg-shaped" / "seed0"
+    assert json.loads((run / "summary.json").read_text())["env_steps"] == 2 * 200
+    assert json.loads((run / "config.json").read_text())["threads"] == 1
+    assert list((tmp_path / ".submitit").glob("*/*_log.out"))
