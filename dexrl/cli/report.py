@@ -1,0 +1,34 @@
+"""dexrl-report DIR... [--out DIR]: Table I, learning curves and report.html from run folders, offline.
+
+DIR may be a run folder, a sweep folder (outputs/runs) or any folder holding
+them, and dexrl-eval folders (robustness grids, videos); broken or missing files
+are listed as skipped in the report, never fatal.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..report import write_report
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(prog="dexrl-report", description=__doc__.splitlines()[0])
+    parser.add_argument("dirs", nargs="+", type=Path, metavar="DIR", help="run, sweep or dexrl-eval folders")
+    parser.add_argument("--out", type=Path, default=Path("outputs/report"), help="where to write (outputs/report)")
+    args = parser.parse_args(argv)
+    missing = [str(d) for d in args.dirs if not d.is_dir()]
+    if missing:
+        parser.error(f"not a folder: {', '.join(missing)}")
+    report = write_report(args.dirs, args.out)
+    finished = sum(r.finished for r in report.runs)
+    print(f"{len(report.runs)} runs ({finished} finished, {len(report.runs) - finished} in progress), "
+          f"{len(report.skipped)} skipped, {len(report.evaluations)} evaluations")
+    for skipped in report.skipped:
+        print(f"skipped {skipped.path}: {skipped.reason}", file=sys.stderr)
+    for path in report.files:
+        print(path)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,44 @@
+"""Find training runs and dexrl-eval folders under the given folders, at any depth (single runs, sweeps)."""
+
+from pathlib import Path
+
+import yaml
+
+from .evaluations import EPISODES, Evaluation, read_evaluation
+from .grid import GRID_CSV
+from .runs import FAILURE_FILE, Run, Skipped, read_run
+
+RUN_FILES = ("config.json", "summary.json", FAILURE_FILE)
+
+
+def _kind(path: Path) -> str:
+    """"run", "eval" or "" (neither: look inside)."""
+    if any((path / f).is_file() for f in RUN_FILES):
+        return "run"
+    if (path / EPISODES).is_file() or (path / GRID_CSV).is_file():
+        return "eval"
+    hydra_config = path / ".hydra" / "config.yaml"
+    if not hydra_config.is_file():
+        return ""
+    try:
+        config = yaml.safe_load(hydra_config.read_text())
+    except (OSError, ValueError, yaml.YAMLError):
+        return "run"  # read_run says why it is skipped
+    return "eval" if isinstance(config, dict) and "policy" in config and "algo" not in config else "run"
+
+
+def discover(dirs: list[Path]) -> tuple[list[Run], list[Evaluation], list[Skipped]]:
+    runs, evaluations, skipped, seen = [], [], [], set()
+    pending = [Path(d) for d in dirs]
+    while pending:
+        path = pending.pop(0)
+        if path.resolve() in seen or not path.is_dir():
+            continue
+        seen.add(path.resolve())
+        kind = _kind(path)
+        if kind:
+            found = read_run(path) if kind == "run" else read_evaluation(path)
+            {Run: runs, Evaluation: evaluations, Skipped: skipped}[type(found)].append(found)
+            continue
+        pending[:0] = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith("."))
+    return runs, evaluations, skipped

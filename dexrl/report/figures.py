@@ -1,0 +1,74 @@
+"""Figures as PNG through matplotlib's object API (the Agg canvas, no display): learning curves with one
+panel per task, and the robustness heatmap."""
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from .curves import bands_by_task
+from .runs import Run
+from .table import TASK_ORDER
+
+PANEL_INCHES = (4.5, 3.2)  # one task's panel
+DPI = 100
+ROWS = (("train", "sampled policy"), ("eval", "mean policy"))
+METRICS = {"success_rate": "success rate", "return": "return"}
+AXES = {"iterations": "iteration", "env_steps": "env steps"}
+
+
+def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optional[Path]:
+    """metric ("success_rate" or "return") against x ("iterations" or "env_steps"): a row for the
+    sampled (train/) and one for the mean policy (eval/), a column per task; the mean over seeds
+    with their min–max shaded. None if no run logged it."""
+    rows = [bands_by_task(runs, f"{prefix}/{metric}", x) for prefix, _ in ROWS]
+    found = {t for bands in rows for t in bands}
+    tasks = [t for t in TASK_ORDER if t in found] + sorted(found - set(TASK_ORDER))
+    if not tasks:
+        return None
+    methods = sorted({m for bands in rows for by_method in bands.values() for m in by_method})
+    colors = {m: f"C{i % 10}" for i, m in enumerate(methods)}
+    fig = Figure(figsize=(PANEL_INCHES[0] * len(tasks), PANEL_INCHES[1] * len(ROWS)), dpi=DPI, layout="constrained")
+    axes = fig.subplots(len(ROWS), len(tasks), squeeze=False)
+    for (_, policy), bands, row_axes in zip(ROWS, rows, axes):
+        for task, ax in zip(tasks, row_axes):
+            for method, b in bands.get(task, {}).items():
+                ax.plot(b.x, b.mean, color=colors[method], label=f"{method}, {b.seeds} seed(s)",
+                        marker="o" if len(b.x) < 30 else None, markersize=3)
+                ax.fill_between(b.x, b.low, b.high, color=colors[method], alpha=0.2, linewidth=0)
+            ax.set_title(f"{task}: {policy}")
+            ax.set_xlabel(AXES[x])
+            ax.set_ylabel(METRICS[metric])
+            if metric == "success_rate":
+                ax.set_ylim(-0.02, 1.02)
+                ax.axhline(0.9, color="grey", linestyle=":", linewidth=0.8)
+            if task in bands:
+                ax.legend(fontsize="small")
+            else:
+                ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes)
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def heatmap(cells: list[dict], path: Path, title: str) -> Path:
+    """Success rate over a mass_scale x size_scale grid, each cell annotated with its value."""
+    masses = sorted({c["mass_scale"] for c in cells})
+    sizes = sorted({c["size_scale"] for c in cells})
+    grid = np.full((len(masses), len(sizes)), np.nan)
+    for c in cells:
+        grid[masses.index(c["mass_scale"]), sizes.index(c["size_scale"])] = c["success_rate"]
+    fig = Figure(figsize=(2.6 + 1.1 * len(sizes), 1.6 + 0.9 * len(masses)), dpi=DPI, layout="constrained")
+    ax = fig.subplots()
+    image = ax.imshow(grid, vmin=0.0, vmax=1.0, cmap="viridis", origin="lower", aspect="auto")
+    ax.set_xticks(range(len(sizes)), [f"{s:g}" for s in sizes])
+    ax.set_yticks(range(len(masses)), [f"{m:g}" for m in masses])
+    ax.set_xlabel("object size scale")
+    ax.set_ylabel("object mass scale")
+    ax.set_title(title)
+    for (i, j), v in np.ndenumerate(grid):
+        ax.text(j, i, "–" if np.isnan(v) else f"{v:.2f}", ha="center", va="center",
+                color="black" if v > 0.6 else "white")
+    fig.colorbar(image, ax=ax, label="success rate")
+    fig.savefig(path, dpi=DPI)
+    return path

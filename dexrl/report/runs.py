@@ -1,0 +1,156 @@
+"""A training run folder read offline: its config, summary and metrics, or why it cannot be read.
+
+    finished     summary.json, written when the run ends
+    in progress  no summary.json yet: the metrics so far
+    skipped      a broken summary.json, no readable config, or a failed sweep job (error.txt)
+"""
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional, Union
+
+import yaml
+
+from .scalars import read_scalars
+
+CURVES = ("train/success_rate", "train/return", "eval/success_rate", "eval/return")
+SUMMARY_NUMBERS = ("iterations", "trajectories_per_iter", "horizon")  # integers >= 0 the report needs
+FAILURE_FILE = "error.txt"  # what a failed sweep job leaves in its folder (dexrl.cli._hydra)
+CONFIG_FILES = ("config.json", ".hydra/config.yaml")
+
+
+@dataclass
+class Skipped:
+    path: Path
+    reason: str
+
+
+@dataclass
+class Run:
+    path: Path
+    task: str
+    algo: str
+    reward: str
+    seed: int
+    config: dict
+    summary: Optional[dict]  # None while in progress
+    curves: dict[str, dict[int, float]]  # CURVES -> {iteration: value}
+    env_steps: dict[int, float]  # {iteration: env steps so far}
+    updated: float  # when a file of the run was last written (seconds since the epoch)
+    videos: list[Path] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def finished(self) -> bool:
+        return self.summary is not None
+
+    @property
+    def key(self) -> tuple[str, str, str]:
+        return self.task, self.algo, self.reward
+
+    @property
+    def iterations_done(self) -> int:
+        steps = [max(c) for c in (*self.curves.values(), self.env_steps) if c]
+        return self.summary["iterations"] if self.finished else max(steps, default=0)
+
+    @property
+    def iterations_planned(self) -> Optional[int]:
+        if self.finished:
+            return self.summary["iterations"]
+        rl = _get(self.config, "algo.rl")
+        return 0 if rl is False else _get(self.config, "iterations")
+
+
+def _get(tree: dict, dotted: str):
+    for part in dotted.split("."):
+        if not isinstance(tree, dict) or part not in tree:
+            return None
+        tree = tree[part]
+    return tree
+
+
+def _first_line(error: Exception) -> str:
+    return (str(error).splitlines() or [type(error).__name__])[0]
+
+
+def _read_summary(path: Path) -> tuple[Optional[dict], Optional[str]]:
+    """(summary, None), (None, None) if there is none yet, or (None, why it is unusable)."""
+    file = path / "summary.json"
+    if not file.exists():
+        return None, None
+    try:
+        summary = json.loads(file.read_text())
+    except (OSError, ValueError) as e:
+        return None, f"summary.json is not valid JSON ({_first_line(e)})"
+    if not isinstance(summary, dict):
+        return None, "summary.json is not a JSON object"
+    bad = [k for k in SUMMARY_NUMBERS if not _is_count(summary.get(k))]
+    n = summary.get("iterations_to_90", "missing")
+    if n is not None and not _is_count(n):
+        bad.append("iterations_to_90")
+    if bad:
+        return None, f"summary.json lacks {', '.join(bad)} (expected integers >= 0; iterations_to_90 may be null)"
+    return summary, None
+
+
+def _is_count(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and x >= 0
+
+
+def _read_config(path: Path) -> tuple[Optional[dict], str]:
+    """The run's config (config.json, else Hydra's .hydra/config.yaml), or None and why not."""
+    problems = []
+    for name in CONFIG_FILES:
+        file = path / name
+        if not file.is_file():
+            continue
+        try:
+            text = file.read_text()
+            config = json.loads(text) if name.endswith(".json") else yaml.safe_load(text)
+        except (OSError, ValueError, yaml.YAMLError) as e:
+            problems.append(f"{name} is unreadable ({_first_line(e)})")
+            continue
+        if isinstance(config, dict):
+            return config, ""
+        problems.append(f"{name} is not a mapping")
+    return None, "; ".join(problems) or f"no {' or '.join(CONFIG_FILES)}"
+
+
+def _updated(path: Path) -> float:
+    files = [path / "summary.json", *path.glob("metrics/scalars/**/*.csv"), *path.glob("checkpoints/*")]
+    return max((f.stat().st_mtime for f in files if f.is_file()), default=path.stat().st_mtime)
+
+
+def read_run(path: Path) -> Union[Run, Skipped]:
+    path = Path(path)
+    summary, broken = _read_summary(path)
+    if broken:
+        return Skipped(path, broken)
+    failure = path / FAILURE_FILE
+    if summary is None and failure.is_file():
+        message = (failure.read_text(errors="replace").splitlines() or ["(no message)"])[0]
+        return Skipped(path, f"failed: {message}")
+    config, why = _read_config(path)
+    source = summary if summary is not None and "task" in summary else None
+    identity = {
+        "task": source["task"] if source else _get(config or {}, "task.name"),
+        "algo": source.get("algo") if source else _get(config or {}, "algo.name"),
+        "reward": source.get("reward") if source else _get(config or {}, "reward.type"),
+        "seed": source.get("seed") if source else _get(config or {}, "seed"),
+    }
+    missing = [k for k, v in identity.items() if v is None]
+    if missing:
+        return Skipped(path, why if config is None else f"the config lacks {', '.join(missing)}")
+    scalars = path / "metrics" / "scalars"
+    warnings = [] if config is not None else [f"config: {why}"]
+    curves = {}
+    for name in CURVES:
+        curves[name], dropped = read_scalars(scalars / f"{name}.csv")
+        if dropped:
+            warnings.append(f"{name}.csv: {dropped} malformed line(s) ignored")
+    env_steps, dropped = read_scalars(scalars / "env_steps.csv")
+    if dropped:
+        warnings.append(f"env_steps.csv: {dropped} malformed line(s) ignored")
+    return Run(path=path, **identity, config=config or {}, summary=summary, curves=curves, env_steps=env_steps,
+               updated=_updated(path), videos=sorted(path.rglob("*.mp4")), warnings=warnings)

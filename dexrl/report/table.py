@@ -1,0 +1,134 @@
+"""Table I: iterations N to 90 % success and robot hours, per task x algorithm x reward, over seeds.
+
+N is each finished run's iterations_to_90 (the first iteration whose own sampled
+trajectories succeed at least 90 % of the time), ∞ if it never got there; a
+method's N is the median over its seeds, with the spread min–max. Robot hours
+are N x trajectories_per_iter x horizon x 0.01 s / 3600 (0.01 s: one control
+step, frame skip 5 of 2 ms).
+"""
+
+import csv
+import io
+import math
+import statistics
+from dataclasses import dataclass, field
+
+from .runs import Run
+
+STEP_SECONDS = 0.01
+TASK_ORDER = ("relocate", "hammer", "door", "pen")  # the paper's rows
+ALGO_LABELS = {"dapg": "DAPG", "npg": "NPG", "bc": "BC", "bc_rl": "BC+RL", "ddpg": "DDPG", "ddpgfd": "DDPGfD"}
+REWARD_LABELS = {"sparse": "sp", "shaped": "sh"}
+CSV_COLUMNS = ("task", "algo", "reward", "seeds", "in_progress", "n_median", "n_min", "n_max", "n_per_seed",
+               "hours_median", "n_eval_median", "final_success_mean")
+
+
+def method_label(algo: str, reward: str) -> str:
+    """The paper's names: "DAPG (sp)", "NPG (sh)"."""
+    return f"{ALGO_LABELS.get(algo, algo)} ({REWARD_LABELS.get(reward, reward)})"
+
+
+def robot_hours(n: float, trajectories_per_iter: int, horizon: int) -> float:
+    return n * trajectories_per_iter * horizon * STEP_SECONDS / 3600
+
+
+def _n(value) -> float:
+    return math.inf if value is None else float(value)
+
+
+@dataclass
+class Row:
+    task: str
+    algo: str
+    reward: str
+    seeds: list[int] = field(default_factory=list)  # finished runs
+    n: list[float] = field(default_factory=list)  # per seed, inf: never
+    n_eval: list[float] = field(default_factory=list)  # the same for the mean-policy evaluations
+    hours: list[float] = field(default_factory=list)
+    final_success: list[float] = field(default_factory=list)
+    in_progress: int = 0
+
+    @property
+    def method(self) -> str:
+        return method_label(self.algo, self.reward)
+
+    def median(self, values: list[float]) -> float:
+        return statistics.median(values) if values else math.nan
+
+
+def table_rows(runs: list[Run]) -> list[Row]:
+    """One row per task x algo x reward, in the paper's task order."""
+    rows: dict[tuple, Row] = {}
+    for run in sorted(runs, key=lambda r: r.seed):
+        row = rows.setdefault(run.key, Row(*run.key))
+        if not run.finished:
+            row.in_progress += 1
+            continue
+        s = run.summary
+        row.seeds.append(run.seed)
+        row.n.append(_n(s["iterations_to_90"]))
+        row.n_eval.append(_n(s.get("iterations_to_90_eval")))
+        row.hours.append(robot_hours(row.n[-1], s["trajectories_per_iter"], s["horizon"]))
+        if isinstance(s.get("final_success_rate"), (int, float)):
+            row.final_success.append(float(s["final_success_rate"]))
+    order = {t: i for i, t in enumerate(TASK_ORDER)}
+    return sorted(rows.values(), key=lambda r: (order.get(r.task, len(order)), r.task, r.algo, r.reward))
+
+
+def fmt(x: float, digits: int = 0) -> str:
+    """∞, – (no value), or the number (a whole number without decimals)."""
+    if math.isnan(x):
+        return "–"
+    if math.isinf(x):
+        return "∞"
+    return f"{x:.0f}" if digits == 0 and x == int(x) else f"{x:.{max(digits, 1)}f}"
+
+
+def n_cell(row: Row) -> str:
+    """Median (min–max) over seeds: "42 (39–45)"; one seed: "42"."""
+    if not row.n:
+        return "–"
+    spread = f" ({fmt(min(row.n))}–{fmt(max(row.n))})" if len(row.n) > 1 else ""
+    return fmt(row.median(row.n)) + spread
+
+
+def to_markdown(rows: list[Row]) -> str:
+    algo_order = {a: i for i, a in enumerate(ALGO_LABELS)}
+    methods = sorted({(algo_order.get(r.algo, len(algo_order)), r.algo, r.reward, r.method) for r in rows})
+    tasks = list(dict.fromkeys(r.task for r in rows))
+    cell = {(r.task, r.method): r for r in rows}
+    lines = ["# Table I: iterations N to 90 % success and robot hours", "",
+             "N: median over seeds (min–max) of the first iteration whose sampled trajectories succeed at least "
+             "90 % of the time; ∞: never. Hours: N × trajectories × horizon × 0.01 s / 3600.", ""]
+    header = ["Task"] + [f"{m} {col}" for *_, m in methods for col in ("N", "Hours")]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for task in tasks:
+        cells = [task]
+        for *_, method in methods:
+            r = cell.get((task, method))
+            cells += [n_cell(r), fmt(r.median(r.hours), 2)] if r else ["–", "–"]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "| Task | Method | Seeds | N per seed | N (mean policy) | Final success | In progress |",
+              "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        per_seed = ", ".join(f"{s}: {fmt(n)}" for s, n in zip(r.seeds, r.n)) or "–"
+        success = fmt(statistics.fmean(r.final_success), 2) if r.final_success else "–"
+        lines.append(f"| {r.task} | {r.method} | {len(r.seeds)} | {per_seed} | {fmt(r.median(r.n_eval))} "
+                     f"| {success} | {r.in_progress} |")
+    return "\n".join(lines) + "\n"
+
+
+def to_csv(rows: list[Row]) -> str:
+    """One line per row; inf where N is ∞, empty where there is no finished run."""
+    def num(x: float) -> str:
+        return "" if math.isnan(x) else repr(float(x)) if not math.isinf(x) else "inf"
+
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(CSV_COLUMNS)
+    for r in rows:
+        writer.writerow([r.task, r.algo, r.reward, len(r.seeds), r.in_progress, num(r.median(r.n)),
+                         num(min(r.n, default=math.nan)), num(max(r.n, default=math.nan)),
+                         " ".join(num(n) for n in r.n), num(r.median(r.hours)), num(r.median(r.n_eval)),
+                         num(statistics.fmean(r.final_success)) if r.final_success else ""])
+    return buffer.getvalue()

@@ -1,0 +1,177 @@
+"""dexrl-report on synthetic run folders with known numbers: Table I, curves, report.html, skipped runs."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from dexrl.report import write_report
+from dexrl.report.curves import band
+from dexrl.report.grid import write_grid
+from dexrl.report.runs import read_run
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def write_run(root: Path, task: str, algo: str, reward: str, seed: int, n=None, train=(), evals=(), steps=(),
+              horizon=200, finished=True) -> Path:
+    """A run folder as dexrl writes it: config.json, metrics/scalars/*.csv, summary.json if finished."""
+    run = root / f"{task}-{algo}-{reward}" / f"seed{seed}"
+    scalars = run / "metrics" / "scalars"
+    (scalars / "train").mkdir(parents=True)
+    (scalars / "eval").mkdir()
+    config = {"task": {"name": task}, "algo": {"name": algo, "rl": True}, "reward": {"type": reward}, "seed": seed,
+              "iterations": 100, "trajectories_per_iter": 200}
+    (run / "config.json").write_text(json.dumps(config))
+    for name, values, first in (("train/success_rate", train, 1), ("eval/success_rate", evals, 0),
+                                ("env_steps", steps, 1)):
+        (scalars / f"{name}.csv").write_text("".join(f"{i},{v}\n" for i, v in enumerate(values, first)))
+    if finished:
+        summary = {"task": task, "algo": algo, "reward": reward, "seed": seed, "iterations": 100,
+                   "iterations_to_90": n, "iterations_to_90_eval": n, "final_success_rate": 0.5, "env_steps": 0,
+                   "wall_time_s": 3600.0, "trajectories_per_iter": 200, "horizon": horizon}
+        (run / "summary.json").write_text(json.dumps(summary))
+    return run
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory) -> Path:
+    """Door: DAPG sparse N = 40, 44, ∞ and NPG shaped N = 146, 150; pen DAPG sparse N = 30 (horizon 100);
+    hammer NPG sparse ∞, ∞, one corrupt summary.json, one run in progress; one failed job, one bad config."""
+    root = tmp_path_factory.mktemp("runs")
+    write_run(root, "door", "dapg", "sparse", 0, n=40, train=[0.5, 0.95], evals=[0.0, 0.6, 1.0], steps=[40000, 80000])
+    write_run(root, "door", "dapg", "sparse", 1, n=44, train=[0.3, 0.85], evals=[0.0, 0.2, 0.9], steps=[40000, 80000])
+    write_run(root, "door", "dapg", "sparse", 2, n=None, train=[0.1, 0.2], evals=[0.0], steps=[39000, 79000])
+    write_run(root, "door", "npg", "shaped", 0, n=146, train=[0.1])
+    write_run(root, "door", "npg", "shaped", 1, n=150, train=[0.2])
+    write_run(root, "pen", "dapg", "sparse", 0, n=30, train=[0.9], horizon=100)
+    write_run(root / "more", "hammer", "npg", "sparse", 0, train=[0.0])
+    write_run(root / "more", "hammer", "npg", "sparse", 1, train=[0.0])
+    corrupt = write_run(root / "more", "hammer", "npg", "sparse", 2, n=3)
+    (corrupt / "summary.json").write_text('{"iterations_to_90": 3, "iterat')
+    running = write_run(root / "more", "hammer", "npg", "sparse", 3, train=[0.1, 0.2, 0.3], finished=False)
+    with open(running / "metrics" / "scalars" / "train" / "success_rate.csv", "a") as f:
+        f.write("4,")  # a line being written
+    failed = root / "more" / "hammer-dapg-sparse" / "seed0"
+    (failed / ".hydra").mkdir(parents=True)
+    (failed / ".hydra" / "config.yaml").write_text("task: {name: hammer}\nalgo: {name: dapg}\n")
+    (failed / "error.txt").write_text("demo file /nowhere does not exist\n\nTraceback ...")
+    garbled = root / "more" / "relocate-dapg-sparse" / "seed0"
+    (garbled / ".hydra").mkdir(parents=True)
+    (garbled / ".hydra" / "config.yaml").write_text("task: [unclosed\n")
+    (root / "multirun.yaml").write_text("hydra: {}\n")
+    evaluation = root / "eval" / "relocate"
+    write_grid([{"mass_scale": m, "size_scale": s, "success_rate": v, "mean_return": 1.0, "episodes": 10}
+                for (m, s), v in zip([(0.5, 0.8), (0.5, 1.2), (1.5, 0.8), (1.5, 1.2)], [1.0, 0.9, 0.4, 0.1])],
+               evaluation, "relocate")
+    (evaluation / "video_0.mp4").write_bytes(b"not really a video")
+    return root
+
+
+@pytest.fixture(scope="module")
+def report(sweep, tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    return write_report([sweep], out), out
+
+
+def table(out: Path) -> dict:
+    with open(out / "table1.csv", newline="") as f:
+        return {(r["task"], r["algo"], r["reward"]): r for r in csv.DictReader(f)}
+
+
+def test_table_one_has_the_known_medians_spreads_and_hours(report):
+    _, out = report
+    rows = table(out)
+    assert set(rows) == {("door", "dapg", "sparse"), ("door", "npg", "shaped"), ("pen", "dapg", "sparse"),
+                         ("hammer", "npg", "sparse")}
+    dapg = rows["door", "dapg", "sparse"]
+    assert (dapg["seeds"], dapg["n_median"], dapg["n_min"], dapg["n_max"]) == ("3", "44.0", "40.0", "inf")
+    assert dapg["n_per_seed"] == "40.0 44.0 inf"
+    assert float(dapg["hours_median"]) == pytest.approx(44 * 200 * 200 * 0.01 / 3600)
+    npg = rows["door", "npg", "shaped"]
+    assert (npg["n_median"], float(npg["hours_median"])) == ("148.0", pytest.approx(148 * 400 / 3600))
+    assert float(rows["pen", "dapg", "sparse"]["hours_median"]) == pytest.approx(30 * 200 * 100 * 0.01 / 3600)
+    hammer = rows["hammer", "npg", "sparse"]
+    assert (hammer["seeds"], hammer["in_progress"], hammer["n_median"], hammer["hours_median"]) == ("2", "1", "inf",
+                                                                                                  "inf")
+    md = (out / "table1.md").read_text()
+    assert "| Task | DAPG (sp) N | DAPG (sp) Hours | NPG (sh) N | NPG (sh) Hours | NPG (sp) N | NPG (sp) Hours |" in md
+    assert "| door | 44 (40–∞) | 4.89 | 148 (146–150) | 16.44 | – | – |" in md
+    assert "| hammer | – | – | – | – | ∞ (∞–∞) | ∞ |" in md
+    assert "| pen | 30 | 1.67 | – | – | – | – |" in md
+
+
+def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
+    result, out = report
+    reasons = {s.path.parts[-2]: s.reason for s in result.skipped}
+    assert reasons["hammer-npg-sparse"].startswith("summary.json is not valid JSON")
+    assert reasons["hammer-dapg-sparse"] == "failed: demo file /nowhere does not exist"
+    assert reasons["relocate-dapg-sparse"].startswith(".hydra/config.yaml is unreadable")
+    (running,) = [r for r in result.runs if not r.finished]
+    assert (running.task, running.seed, running.iterations_done, running.iterations_planned) == ("hammer", 3, 3, 100)
+    assert running.warnings == ["train/success_rate.csv: 1 malformed line(s) ignored"]
+    html = (out / "report.html").read_text()
+    assert html.count('<span class="in-progress">in progress</span>') == 1
+    for reason in reasons.values():
+        assert reason.split(" (")[0] in html
+
+
+def test_curves_are_the_mean_and_spread_over_seeds(sweep):
+    runs = [read_run(sweep / "door-dapg-sparse" / f"seed{k}") for k in range(3)]
+    b = band(runs, "train/success_rate")
+    np.testing.assert_allclose(b.x, [1, 2])
+    np.testing.assert_allclose(b.mean, [0.3, 2.0 / 3.0])
+    np.testing.assert_allclose(b.low, [0.1, 0.2])
+    np.testing.assert_allclose(b.high, [0.5, 0.95])
+    by_steps = band(runs, "train/success_rate", "env_steps")
+    np.testing.assert_allclose(by_steps.x, [119000 / 3, 239000 / 3])
+    evals = band(runs, "eval/success_rate")  # seed 2 logged iteration 0 only
+    np.testing.assert_allclose(evals.x, [0, 1, 2])
+    np.testing.assert_allclose(evals.mean, [0.0, 0.4, 0.95])
+
+
+def test_pngs_are_real_images_of_one_panel_per_task(report):
+    result, out = report
+    pngs = [p for p in result.files if p.suffix == ".png"]
+    assert {p.name for p in pngs} == {f"{m}_vs_{x}.png" for m in ("success_rate", "return")
+                                      for x in ("iterations", "env_steps")} - {"return_vs_iterations.png",
+                                                                               "return_vs_env_steps.png"}
+    tasks = {"iterations": 3, "env_steps": 1}  # door, hammer, pen; only door's runs logged env steps
+    for png in pngs:
+        with Image.open(png) as image:
+            assert image.format == "PNG" and image.size == (tasks[png.stem.split("_vs_")[1]] * 450, 2 * 320)
+            assert np.asarray(image.convert("L")).std() > 10
+
+
+def test_html_is_self_contained_with_configs_a_click_away(report):
+    result, out = report
+    html = (out / "report.html").read_text()
+    assert html.count("<details><summary>config</summary>") == len(result.runs) == 9
+    assert html.count('src="data:image/png;base64,') == 2 + 1  # two curve figures, one heatmap
+    assert 'src="data:video/mp4;base64,bm90IHJlYWxseSBhIHZpZGVv"' in html
+    assert "http://" not in html and "https://" not in html and "<script" not in html
+
+
+def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):
+    p = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", str(tmp_path)], cwd=REPO,
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.splitlines()[0] == "9 runs (8 finished, 1 in progress), 3 skipped, 1 evaluations"
+    assert p.stdout.splitlines()[-1] == str(tmp_path / "report.html")
+    missing = subprocess.run([sys.executable, "-m", "dexrl.cli.report", "/nowhere/runs"], cwd=REPO,
+                             capture_output=True, text=True, timeout=300)
+    assert missing.returncode == 2 and "dexrl-report: error: not a folder: /nowhere/runs" in missing.stderr
+
+
+def test_the_report_never_imports_the_training_code(sweep, tmp_path):
+    code = (f"import sys; from dexrl.report import write_report; write_report([{str(sweep)!r}], {str(tmp_path)!r}); "
+            "loaded = [m for m in sys.modules if m.split('.')[0] in ('torch', 'torchrl', 'mujoco', 'hydra') "
+            "or m.startswith(('dexrl.envs', 'dexrl.experiment', 'dexrl.algorithms', 'dexrl.cli'))]; print(loaded)")
+    p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "[]"
