@@ -1,0 +1,75 @@
+"""Cost of one DAPG iteration against the pure simulation time of its episodes.
+
+For each of --iterations DAPG iterations on door (200 episodes, the paper's
+setting) this times (1) the whole iteration: sampling through torchrl's
+Collector with the stochastic policy, the NPG/DAPG update and the value fit;
+(2) the same episodes simulated again with nothing else: the env's own
+mujoco.batch.Batch is reset to the episodes' initial states (the randomised
+model fields of that batch are still in place) and stepped with the recorded
+controls, frame skip 5, with no policy, no observations, no TensorDicts.
+The ratio (1)/(2) is the overhead of everything dexrl adds; the target is 1.3.
+
+    python bench/dapg_iteration.py --iterations 5 [--demos PATH] [--threads 0]
+"""
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+from tempfile import TemporaryDirectory
+
+import mujoco
+import numpy as np
+import torch
+
+from dexrl.config import DemosConfig, EvalSettings, ExperimentConfig
+from dexrl.envs import FRAME_SKIP
+from dexrl.experiment import Experiment
+
+
+def pure_simulation_seconds(env, actions: np.ndarray) -> float:
+    """Re-simulate the last batch's episodes from their initial states with the recorded actions."""
+    batch = env.batch
+    ctrl = batch.bind("ctrl")
+    controls = env._act_mid + np.clip(actions, -1.0, 1.0) * env._act_rng  # (T, N, nu)
+    batch.reset(stage=mujoco.mjtStage.mjSTAGE_ACC)
+    start = time.perf_counter()
+    for t in range(len(controls)):
+        ctrl[:] = controls[t]
+        batch.step(nstep=FRAME_SKIP)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--iterations", type=int, default=5)
+    parser.add_argument("--demos", default=str(Path(__file__).resolve().parents[2] / "shared/demos/hand_dapg/door-v0_demos.pickle"))
+    parser.add_argument("--threads", type=int, default=0, help="MuJoCo threads (0: all cores)")
+    args = parser.parse_args()
+    with TemporaryDirectory() as run_dir:
+        cfg = ExperimentConfig(demos=DemosConfig(path=args.demos), iterations=args.iterations, threads=args.threads,
+                               wandb=False, progress=False, eval=EvalSettings(every=0, episodes=1))
+        ex = Experiment(cfg, Path(run_dir))
+        ex.agent.pretrain()
+        rows = []
+        for k in range(args.iterations):
+            start = time.perf_counter()
+            batch = ex.sampler.sample()
+            sampled = time.perf_counter()
+            ex.agent.update(batch)
+            total = time.perf_counter() - start
+            actions = batch["action"].transpose(0, 1).double().numpy()
+            sim = pure_simulation_seconds(ex.env, actions)
+            rows.append((total, sampled - start, total - (sampled - start), sim))
+            print(f"iteration {k + 1}: whole {total:.2f} s (sampling {rows[-1][1]:.2f} s, update {rows[-1][2]:.2f} s),"
+                  f" pure simulation {sim:.2f} s, ratio {total / sim:.3f}", flush=True)
+    med = [statistics.median(c) for c in zip(*rows)]
+    ratios = [r[0] / r[3] for r in rows]
+    print(f"\nmedian over {len(rows)} iterations ({torch.get_num_threads()} torch thread(s)):")
+    print(f"| whole iteration (s) | sampling (s) | update + value fit (s) | pure simulation (s) | ratio |")
+    print(f"|---|---|---|---|---|")
+    print(f"| {med[0]:.2f} | {med[1]:.2f} | {med[2]:.2f} | {med[3]:.2f} | {statistics.median(ratios):.3f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,13 @@
+# DAPG as the released hand_dapg/mjrl code runs it (ALGORITHMS.md): constant demo weight
+# lam0 lam1^k with lam0 = 0.01, BC by MSE on the mean with log-std set from the demo actions,
+# and a normalized step of 0.1 (the step rule is the same eq. 4 as the paper's)
+defaults:
+  - policy_gradient_schema
+  - _self_
+name: dapg_released
+bc_epochs: 5
+bc_loss: mse
+lam0: 0.01
+lam1: 0.95
+weighting: constant
+step_size: 0.1
