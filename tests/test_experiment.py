@@ -15,6 +15,7 @@ from omegaconf import OmegaConf
 from shared_data import DOOR_DEMOS, needs_shared
 
 from dexrl.cli._hydra import CONF_DIR, register_configs
+from dexrl.algorithms import AGENTS
 from dexrl.experiment import Experiment, ExperimentConfig
 from dexrl.experiment.experiment import first_iteration_reaching, validate
 
@@ -31,13 +32,13 @@ def composed(*overrides) -> ExperimentConfig:
 
 
 @pytest.mark.parametrize("task", ["relocate", "pen", "door", "hammer"])
-@pytest.mark.parametrize("algo", ["npg", "bc", "dapg", "bc_rl"])
+@pytest.mark.parametrize("algo", sorted(p.stem for p in (CONF_DIR / "algo").glob("*.yaml")))
 @pytest.mark.parametrize("reward", ["shaped", "sparse"])
 def test_every_config_composes_into_typed_objects(task, algo, reward):
     cfg = composed(f"task={task}", f"algo={algo}", f"reward={reward}")
     validate(cfg)
     assert cfg.task.name == task and cfg.algo.name == algo and cfg.reward.type == reward
-    assert type(cfg.algo).__name__ == "PolicyGradientConfig"
+    assert type(cfg.algo) in AGENTS  # a typed config that names its algorithm
 
 
 def test_defaults_are_the_papers():
