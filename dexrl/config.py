@@ -19,6 +19,26 @@ class TaskConfig:
 
 
 @dataclass
+class GridConfig:
+    """dexrl-eval grid.mass=[0.5,1,1.5] grid.size=[0.8,1,1.2]: success on every mass x size scaling."""
+
+    mass: list[float] = field(default_factory=list)  # empty (with size given): the task's mass_scale
+    size: list[float] = field(default_factory=list)  # empty (with mass given): the task's size_scale
+
+
+@dataclass
+class RenderConfig:
+    """dexrl-eval video=true: how episodes are filmed."""
+
+    episodes: int = 1  # videos, one episode each (the evaluation's first episodes)
+    width: int = 640  # pixels, multiples of 16
+    height: int = 480
+    camera: str = "vil_camera"  # a camera of the task's model; "": the free camera
+    fps: int = 100  # 100: real time (one frame per 0.01 s control step)
+    shadows: bool = True  # false: about 3x faster with software OpenGL
+
+
+@dataclass
 class EvalConfig:
     """dexrl-eval: roll out a policy with its mean action."""
 
@@ -31,6 +51,9 @@ class EvalConfig:
     threads: int = 0  # MuJoCo threads, 0: all cores
     stochastic: bool = False  # sample actions instead of the mean
     torch_threads: int = 1
+    grid: GridConfig = field(default_factory=GridConfig)  # robustness grid instead of one evaluation
+    video: bool = False  # also film episodes (render.*) to MP4 in the run folder
+    render: RenderConfig = field(default_factory=RenderConfig)
 
 
 @dataclass

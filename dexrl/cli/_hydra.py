@@ -13,7 +13,7 @@ from hydra.types import RunMode
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from ..config import DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig
+from ..config import EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig
 
 CONF_DIR = Path(os.environ.get("DEXRL_CONF", Path(__file__).resolve().parents[2] / "conf"))
 
@@ -78,7 +78,6 @@ def register_configs() -> None:
     cs = ConfigStore.instance()
     cs.store(name="experiment_schema", node=ExperimentConfig)
     cs.store(group="algo", name="policy_gradient_schema", node=PolicyGradientConfig)
-    cs.store(group="algo", name="ddpg_schema", node=DDPGConfig)
     cs.store(name="eval_schema", node=EvalConfig)
     cs.store(name="replay_schema", node=ReplayConfig)
     cs.store(name="generate_schema", node=GenerateConfig)

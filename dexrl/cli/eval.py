@@ -3,9 +3,16 @@
 Accepts a dexrl policy file or run checkpoint, or a released mjrl pickle. Ends
 its output with ``success_rate=<fraction>``; writes the per-episode results to
 episodes.json in its run folder.
+
+    grid.mass=[0.5,1,1.5] grid.size=[0.8,1,1.2]   success on every object scaling instead:
+                                                  robustness.csv and robustness.png; the last
+                                                  line is the mean over the grid
+    video=true                                    also films render.episodes episodes to
+                                                  video_<k>.mp4 (render.width, .camera, ...)
 """
 
 import json
+import statistics
 from pathlib import Path
 
 import hydra
@@ -17,6 +24,9 @@ from ..config import EvalConfig
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
 from ..policies import load_policy, make_actor
+from ..report.grid import write_grid
+from ..robustness import robustness_grid
+from ..video import record_episodes
 from ._hydra import CONF_DIR, friendly_errors, register_configs
 
 
@@ -39,10 +49,59 @@ def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:
     return result
 
 
+def _actor(cfg: EvalConfig):
+    """The policy file's actor, its sizes checked against the task's."""
+    torch.set_num_threads(cfg.torch_threads)
+    task = TASKS[check_task(cfg.task.name)]
+    return make_actor(load_policy(cfg.policy, task.obs_dim, task.act_dim))
+
+
+def _fixed(key: str, scale) -> float:
+    if not isinstance(scale, (int, float)):
+        raise ValueError(f"{key} is a range ({scale}): give the grid's values for it (grid.mass, grid.size)")
+    return float(scale)
+
+
+def run_grid(cfg: EvalConfig, out_dir: Path) -> list[dict]:
+    """Success on every grid.mass x grid.size scaling; writes robustness.csv and robustness.png."""
+    if cfg.episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {cfg.episodes}")
+    actor = _actor(cfg)
+    masses = cfg.grid.mass or [_fixed("task.mass_scale", cfg.task.mass_scale)]
+    sizes = cfg.grid.size or [_fixed("task.size_scale", cfg.task.size_scale)]
+    cells = robustness_grid(cfg.task.name, actor, masses, sizes, cfg.episodes, seed=cfg.seed, reward=cfg.reward,
+                            threads=cfg.threads, num_envs=cfg.num_envs, stochastic=cfg.stochastic)
+    write_grid(cells, out_dir, title=f"{cfg.task.name}: {Path(cfg.policy).name}, {cfg.episodes} episodes per cell")
+    return cells
+
+
+def run_video(cfg: EvalConfig, out_dir: Path) -> list[dict]:
+    """render.episodes videos, the evaluation's first episodes (same seed), as video_<k>.mp4."""
+    r = cfg.render
+    if r.episodes < 1:
+        raise ValueError(f"render.episodes must be >= 1, got {r.episodes}")
+    actor = _actor(cfg)
+    env = make_env(cfg.task.name, num_envs=r.episodes, reward=cfg.reward, seed=cfg.seed, threads=cfg.threads,
+                   mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
+    return record_episodes(env, actor, out_dir, width=r.width, height=r.height, camera=r.camera, fps=r.fps,
+                           shadows=r.shadows, stochastic=cfg.stochastic)
+
+
 @friendly_errors("dexrl-eval")
 def _main(cfg) -> None:
     config: EvalConfig = OmegaConf.to_object(cfg)
-    result = run_eval(config, Path(HydraConfig.get().runtime.output_dir))
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    if config.video:
+        for v in run_video(config, out_dir):
+            print(f"video={v['path']} success={v['success']} length={v['length']}")
+    if config.grid.mass or config.grid.size:
+        cells = run_grid(config, out_dir)
+        for c in cells:
+            print(f"mass_scale={c['mass_scale']:g} size_scale={c['size_scale']:g} "
+                  f"success_rate={c['success_rate']:.4f}")
+        print(f"success_rate={statistics.fmean(c['success_rate'] for c in cells):.4f}")
+        return
+    result = run_eval(config, out_dir)
     print(f"mean_return={result['mean_return']:.2f}")
     print(f"success_rate={result['success_rate']:.4f}")
 

@@ -1,0 +1,109 @@
+"""Videos of a policy's episodes: rendered headless with mujoco.Renderer, each frame captioned with the
+step and the episode's success flag, written as H.264 MP4 by imageio's own ffmpeg (imageio-ffmpeg).
+
+MuJoCo chooses its OpenGL backend when it is first imported, from MUJOCO_GL:
+the dexrl CLI sets MUJOCO_GL=egl unless it is set; from Python, set it (egl or
+osmesa) before importing mujoco or dexrl.
+"""
+
+import os
+from pathlib import Path
+
+import imageio.v2 as imageio
+import mujoco
+import numpy as np
+import torch
+from PIL import Image, ImageDraw, ImageFont
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+from .envs import AdroitEnv
+
+SUCCESS_GREEN = (60, 220, 60)
+
+
+def _check_backend() -> None:
+    backend = getattr(mujoco, "GLContext", None)
+    module = getattr(backend, "__module__", "")
+    if backend is None or not module.startswith(("mujoco.egl", "mujoco.osmesa", "mujoco.glfw", "mujoco.cgl")):
+        raise RuntimeError("MuJoCo has no OpenGL backend for rendering: set MUJOCO_GL=egl (or osmesa) before "
+                           "importing mujoco")
+    if module.startswith("mujoco.glfw") and not os.environ.get("DISPLAY"):
+        raise RuntimeError("MuJoCo renders with glfw, which needs a display: set MUJOCO_GL=egl (or osmesa) before "
+                           "importing mujoco (the dexrl CLI does)")
+
+
+def caption(frame: np.ndarray, step: int, horizon: int, success: bool) -> np.ndarray:
+    """frame with "step k/H" and the success flag in its top-left corner."""
+    image = Image.fromarray(frame)
+    draw = ImageDraw.Draw(image)
+    size = max(12, frame.shape[0] // 16)
+    font = ImageFont.load_default(size=size)
+    lines = [(f"step {step}/{horizon}", "white"),
+             ("success" if success else "no success yet", SUCCESS_GREEN if success else "white")]
+    pad = max(2, size // 4)
+    width = max(draw.textlength(text, font=font) for text, _ in lines)
+    draw.rectangle((0, 0, width + 2 * pad, 2 * (size + pad) + pad), fill="black")
+    for k, (text, color) in enumerate(lines):
+        draw.text((pad, pad + k * (size + pad)), text, fill=color, font=font)
+    return np.asarray(image)
+
+
+def record_episodes(env: AdroitEnv, actor, out_dir: Path, width: int = 640, height: int = 480,
+                    camera: str = "vil_camera", fps: int = 100, shadows: bool = True,
+                    stochastic: bool = False) -> list[dict]:
+    """Film the first episode of each of env's simulations to out_dir/video_<k>.mp4.
+
+    Returns one dict per video: path, success (the episode's success flag at its
+    end) and length (steps).
+    """
+    for name, value in (("width", width), ("height", height)):
+        if value < 16 or value % 16:
+            raise ValueError(f"video {name} must be a positive multiple of 16 (H.264 blocks), got {value}")
+    if fps < 1:
+        raise ValueError(f"video fps must be >= 1, got {fps}")
+    td = env.reset()
+    n, horizon = env.num_envs, env.horizon
+    models = [env.sim_model_data(i)[0] for i in range(n)]  # after the reset: each simulation's object
+    cameras = [models[0].camera(k).name for k in range(models[0].ncam)]
+    if camera and camera not in cameras:
+        raise ValueError(f"task {env.task_name} has no camera {camera!r}; its cameras: {', '.join(cameras)} "
+                         "('' for the free camera)")
+    _check_backend()
+    renderers = [mujoco.Renderer(m, height, width) for m in models]
+    frames = [[] for _ in range(n)]
+    success, length, live = np.zeros(n, bool), np.zeros(n, int), np.ones(n, bool)
+
+    def shoot(i: int, step: int) -> None:
+        renderer = renderers[i]
+        renderer.update_scene(env.sim_model_data(i)[1], camera=camera if camera else -1)
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
+        frames[i].append(caption(renderer.render(), step, horizon, bool(success[i])))
+
+    try:
+        for i in range(n):
+            shoot(i, 0)
+        mode = ExplorationType.RANDOM if stochastic else ExplorationType.DETERMINISTIC
+        with torch.no_grad(), set_exploration_type(mode):
+            for step in range(1, horizon + 1):
+                td = env.step(actor(td))
+                done = td["next", "done"].reshape(n).numpy()
+                flags = td["next", "success"].reshape(n).numpy()
+                for i in np.flatnonzero(live):
+                    success[i], length[i] = flags[i], step
+                    shoot(i, step)
+                live &= ~done
+                if not live.any():
+                    break
+                td = step_mdp(td)
+    finally:
+        for renderer in renderers:
+            renderer.close()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    videos = []
+    for i in range(n):
+        path = out_dir / f"video_{i}.mp4"
+        with imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=16) as writer:
+            for frame in frames[i]:
+                writer.append_data(frame)
+        videos.append({"path": path, "success": bool(success[i]), "length": int(length[i])})
+    return videos

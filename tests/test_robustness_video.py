@@ -1,0 +1,117 @@
+"""Robustness grids and videos from dexrl-eval, and training on a distribution of objects."""
+
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from PIL import Image
+from shared_data import expert, needs_shared
+
+from dexrl.cli._hydra import CONF_DIR, register_configs
+from dexrl.cli.eval import run_grid
+from dexrl.config import EvalConfig, GridConfig, TaskConfig
+from dexrl.envs import make_env
+from dexrl.experiment import Experiment
+from dexrl.policies import GaussianMLP, make_actor, save_policy
+from dexrl.video import caption, record_episodes
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def eval_cli(*args, cwd=REPO, env=None):
+    return subprocess.run([sys.executable, "-m", "dexrl.cli.eval", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=600, env=env)
+
+
+def green(frame: np.ndarray) -> int:
+    """Pixels clearly green, as the success flag is and nothing else in the scene (the target is pale)."""
+    rgb = frame.astype(int)
+    return int((rgb[..., 1] - np.maximum(rgb[..., 0], rgb[..., 2]) > 60).sum())
+
+
+def test_training_on_a_distribution_of_objects_composes(tmp_path):
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=[
+            "task=relocate", "task.mass_scale=[0.5,1.5]", "task.size_scale=[0.9,1.1]", "algo=npg",
+            "trajectories_per_iter=8", "num_envs=8", "eval.episodes=2", "wandb=false", "progress=false"])
+    config = OmegaConf.to_object(cfg)
+    assert (config.task.mass_scale, config.task.size_scale) == ([0.5, 1.5], [0.9, 1.1])
+    experiment = Experiment(config, tmp_path / "run")
+    experiment.env.reset()
+    mass, size = experiment.env.mass_scales, experiment.env.size_scales
+    assert ((0.5 <= mass) & (mass <= 1.5)).all() and ((0.9 <= size) & (size <= 1.1)).all()
+    assert len(set(mass)) == 8 and len(set(size)) == 8  # each simulation its own object
+
+
+def test_caption_shows_step_and_success_flag():
+    dark = np.zeros((96, 128, 3), np.uint8)
+    yes, no = caption(dark, 7, 200, True), caption(dark, 7, 200, False)
+    assert yes.shape == dark.shape and green(yes) > 20 and green(no) == 0
+    assert yes[:10, :60].any() and not yes[60:].any()  # a corner only
+
+
+@pytest.fixture(scope="module")
+def relocate_eval(tmp_path_factory):
+    """2 x 2 grid of the relocate expert (2 episodes per cell) and one 160 x 128 video, in one dexrl-eval."""
+    out = tmp_path_factory.mktemp("eval")
+    p = eval_cli("task=relocate", f"policy={expert('relocate')}", "episodes=2", "grid.mass=[1,10]",
+                 "grid.size=[0.5,1]", "video=true", "render.width=160", "render.height=128", "render.shadows=false",
+                 f"hydra.run.dir={out}")
+    return p, out
+
+
+@needs_shared
+def test_robustness_grid_writes_csv_and_heatmap(relocate_eval):
+    p, out = relocate_eval
+    assert p.returncode == 0, p.stderr
+    with open(out / "robustness.csv", newline="") as f:
+        cells = {(float(r["mass_scale"]), float(r["size_scale"])): float(r["success_rate"]) for r in csv.DictReader(f)}
+    # the expert holds a ten times heavier ball, but cannot grasp one of half the size
+    assert cells == {(1.0, 0.5): 0.0, (1.0, 1.0): 1.0, (10.0, 0.5): 0.0, (10.0, 1.0): 1.0}
+    lines = p.stdout.strip().splitlines()
+    assert "mass_scale=10 size_scale=0.5 success_rate=0.0000" in lines and lines[-1] == "success_rate=0.5000"
+    with Image.open(out / "robustness.png") as image:
+        assert image.format == "PNG" and image.size == (480, 340)
+
+
+@needs_shared
+def test_video_decodes_with_the_episodes_frames_and_caption(relocate_eval):
+    p, out = relocate_eval
+    assert p.returncode == 0, p.stderr
+    assert f"video={out / 'video_0.mp4'} success=True length=200" in p.stdout.splitlines()
+    frames = iio.imread(out / "video_0.mp4")
+    assert frames.shape == (201, 128, 160, 3)  # the first state and each of the 200 steps
+    assert frames[100:].std() > 10
+    corner = (slice(0, 36), slice(0, 100))  # the caption at this size
+    assert green(frames[0][corner]) == 0 and green(frames[-1][corner]) > 10  # "success" by the end
+
+
+def test_bad_grid_and_video_settings_are_refused(tmp_path):
+    policy = tmp_path / "door_policy.pt"
+    save_policy(GaussianMLP(39, 28, [8]), policy)
+    ranged = EvalConfig(task=TaskConfig("door", mass_scale=[0.5, 1.5]), policy=str(policy), grid=GridConfig(size=[1, 2]))
+    with pytest.raises(ValueError, match=r"task.mass_scale is a range \(\[0.5, 1.5\]\): give the grid's values"):
+        run_grid(ranged, tmp_path)
+    actor = make_actor(GaussianMLP(39, 28, [8]))
+    with pytest.raises(ValueError, match=r"video width must be a positive multiple of 16 \(H.264 blocks\), got 100"):
+        record_episodes(make_env("door"), actor, tmp_path, width=100)
+    camera = eval_cli("task=door", f"policy={policy}", "video=true", "render.camera=top", f"hydra.run.dir={tmp_path}/c")
+    assert camera.returncode == 2 and "task door has no camera 'top'; its cameras: fixed, vil_camera" in camera.stderr
+    assert not list(tmp_path.glob("**/*.mp4")) and not list(tmp_path.glob("**/robustness.*"))
+
+
+def test_rendering_without_a_headless_backend_says_what_to_set(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
+    code = ("from pathlib import Path; from dexrl.envs import make_env; from dexrl.policies import GaussianMLP, "
+            "make_actor; from dexrl.video import record_episodes; "
+            f"record_episodes(make_env('door'), make_actor(GaussianMLP(39, 28, [8])), Path({str(tmp_path)!r}))")
+    p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode != 0 and "set MUJOCO_GL=egl (or osmesa) before importing mujoco" in p.stderr
