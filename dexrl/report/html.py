@@ -8,7 +8,7 @@ from pathlib import Path
 
 from .evaluations import Evaluation
 from .runs import Run, Skipped
-from .table import Row, fmt, method_label, n_cell
+from .table import Row, fmt, median, method_label, n_cell
 
 MAX_INLINE_VIDEO_BYTES = 20_000_000  # larger videos are linked, not inlined
 STYLE = """
@@ -46,13 +46,20 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
+def _number(x, pattern: str, scale: float = 1.0) -> str:
+    """x formatted, or – if it is not a number (a summary may hold anything)."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return "–"
+    return escape(pattern.format(x * scale if scale != 1.0 else x))
+
+
 def _when(seconds: float) -> str:
     return time.strftime("%Y-%m-%d %H:%M", time.localtime(seconds))
 
 
 def _table_one(rows: list[Row]) -> str:
-    cells = [[escape(r.task), escape(r.method), str(len(r.seeds)), escape(n_cell(r)), escape(fmt(r.median(r.hours), 2)),
-              escape(fmt(r.median(r.n_eval))), str(r.in_progress)] for r in rows]
+    cells = [[escape(r.task), escape(r.method), str(len(r.seeds)), escape(n_cell(r)), escape(fmt(median(r.hours), 2)),
+              escape(fmt(median(r.n_eval))), str(r.in_progress)] for r in rows]
     return _table(["Task", "Method", "Seeds", "N median (min–max)", "Robot hours", "N (mean policy)", "In progress"],
                   cells)
 
@@ -68,8 +75,8 @@ def _run_row(run: Run) -> list[str]:
     videos = "".join(_video(v) for v in run.videos)
     return [escape(method_label(run.algo, run.reward)), escape(run.task), escape(str(run.seed)), status,
             f"{run.iterations_done} / {planned if planned is not None else '?'}", escape(n),
-            escape(str(s.get("final_success_rate", "–"))), escape(str(s.get("env_steps", "–"))),
-            escape(fmt(s["wall_time_s"] / 3600, 2) if isinstance(s.get("wall_time_s"), (int, float)) else "–"),
+            _number(s.get("final_success_rate"), "{:.2f}"), _number(s.get("env_steps"), "{:,}"),
+            _number(s.get("wall_time_s"), "{:.2f}", scale=1 / 3600),
             f"<code>{escape(str(run.path))}</code>{notes}"
             f"<details><summary>config</summary><pre>{config}</pre></details>{videos}"]
 

@@ -132,16 +132,12 @@ def read_run(path: Path) -> Union[Run, Skipped]:
         message = (failure.read_text(errors="replace").splitlines() or ["(no message)"])[0]
         return Skipped(path, f"failed: {message}")
     config, why = _read_config(path)
-    source = summary if summary is not None and "task" in summary else None
-    identity = {
-        "task": source["task"] if source else _get(config or {}, "task.name"),
-        "algo": source.get("algo") if source else _get(config or {}, "algo.name"),
-        "reward": source.get("reward") if source else _get(config or {}, "reward.type"),
-        "seed": source.get("seed") if source else _get(config or {}, "seed"),
-    }
+    fields = {"task": "task.name", "algo": "algo.name", "reward": "reward.type", "seed": "seed"}
+    identity = {k: (summary or {}).get(k, _get(config or {}, dotted)) for k, dotted in fields.items()}
     missing = [k for k, v in identity.items() if v is None]
     if missing:
-        return Skipped(path, why if config is None else f"the config lacks {', '.join(missing)}")
+        return Skipped(path, why if config is None and summary is None else
+                       f"neither summary.json nor the config gives {', '.join(missing)}")
     scalars = path / "metrics" / "scalars"
     warnings = [] if config is not None else [f"config: {why}"]
     curves = {}

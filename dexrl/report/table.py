@@ -36,6 +36,11 @@ def _n(value) -> float:
     return math.inf if value is None else float(value)
 
 
+def median(values: list[float]) -> float:
+    """The median (∞ counts as a value), nan for none."""
+    return statistics.median(values) if values else math.nan
+
+
 @dataclass
 class Row:
     task: str
@@ -51,9 +56,6 @@ class Row:
     @property
     def method(self) -> str:
         return method_label(self.algo, self.reward)
-
-    def median(self, values: list[float]) -> float:
-        return statistics.median(values) if values else math.nan
 
 
 def table_rows(runs: list[Run]) -> list[Row]:
@@ -89,7 +91,7 @@ def n_cell(row: Row) -> str:
     if not row.n:
         return "–"
     spread = f" ({fmt(min(row.n))}–{fmt(max(row.n))})" if len(row.n) > 1 else ""
-    return fmt(row.median(row.n)) + spread
+    return fmt(median(row.n)) + spread
 
 
 def to_markdown(rows: list[Row]) -> str:
@@ -106,14 +108,14 @@ def to_markdown(rows: list[Row]) -> str:
         cells = [task]
         for *_, method in methods:
             r = cell.get((task, method))
-            cells += [n_cell(r), fmt(r.median(r.hours), 2)] if r else ["–", "–"]
+            cells += [n_cell(r), fmt(median(r.hours), 2)] if r else ["–", "–"]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "| Task | Method | Seeds | N per seed | N (mean policy) | Final success | In progress |",
               "|---|---|---|---|---|---|---|"]
     for r in rows:
         per_seed = ", ".join(f"{s}: {fmt(n)}" for s, n in zip(r.seeds, r.n)) or "–"
         success = fmt(statistics.fmean(r.final_success), 2) if r.final_success else "–"
-        lines.append(f"| {r.task} | {r.method} | {len(r.seeds)} | {per_seed} | {fmt(r.median(r.n_eval))} "
+        lines.append(f"| {r.task} | {r.method} | {len(r.seeds)} | {per_seed} | {fmt(median(r.n_eval))} "
                      f"| {success} | {r.in_progress} |")
     return "\n".join(lines) + "\n"
 
@@ -121,14 +123,16 @@ def to_markdown(rows: list[Row]) -> str:
 def to_csv(rows: list[Row]) -> str:
     """One line per row; inf where N is ∞, empty where there is no finished run."""
     def num(x: float) -> str:
-        return "" if math.isnan(x) else repr(float(x)) if not math.isinf(x) else "inf"
+        if math.isnan(x):
+            return ""
+        return "inf" if math.isinf(x) else repr(float(x))
 
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
     for r in rows:
-        writer.writerow([r.task, r.algo, r.reward, len(r.seeds), r.in_progress, num(r.median(r.n)),
+        writer.writerow([r.task, r.algo, r.reward, len(r.seeds), r.in_progress, num(median(r.n)),
                          num(min(r.n, default=math.nan)), num(max(r.n, default=math.nan)),
-                         " ".join(num(n) for n in r.n), num(r.median(r.hours)), num(r.median(r.n_eval)),
+                         " ".join(num(n) for n in r.n), num(median(r.hours)), num(median(r.n_eval)),
                          num(statistics.fmean(r.final_success)) if r.final_success else ""])
     return buffer.getvalue()
