@@ -124,6 +124,42 @@ class PolicyGradientConfig:
 
 
 @dataclass
+class DDPGConfig:
+    """DDPG and DDPGfD: one family (DDPGfD = DDPG + demos kept in the buffer, prioritized replay, n-step, L2).
+
+    DDPG's values are Lillicrap et al.'s; neither the DAPG paper nor Večerík et
+    al. give DDPGfD's, so those in conf/algo/ddpgfd.yaml are ours (PER as in
+    Schaul et al.).
+    """
+
+    name: str = "ddpg"
+    rl: bool = True  # False: pretraining on the demos only
+    hidden_sizes: list[int] = field(default_factory=lambda: [400, 300])  # actor and critic
+    actor_lr: float = 1e-4
+    critic_lr: float = 1e-3
+    gamma: float = 0.99
+    tau: float = 1e-3  # target networks move tau of the way each gradient step
+    batch_size: int = 64
+    buffer_size: int = 1_000_000  # agent transitions kept (the demos come on top)
+    update_to_data: float = 1.0  # gradient steps per env step collected
+    noise: str = "ou"  # ou: Ornstein-Uhlenbeck (torchrl's, dt 0.01) | gaussian: independent per step
+    noise_sigma: float = 0.2
+    ou_theta: float = 0.15
+    actor_l2: float = 0.0  # L2 term actor_l2 / 2 * |θ|², as Adam weight decay
+    critic_l2: float = 1e-2
+    # DDPGfD's parts
+    demos_in_buffer: bool = False  # demo transitions (replayed with the run's reward) kept in the buffer
+    prioritized: bool = False  # p = δ² + per_eps (+ demo_bonus), sampled ∝ p^per_alpha, IS weights ^per_beta
+    per_alpha: float = 0.6
+    per_beta: float = 0.4
+    per_eps: float = 1e-6
+    demo_bonus: float = 1.0
+    n_step: int = 1  # > 1: a critic term on n-step targets, weighted nstep_weight
+    nstep_weight: float = 0.0
+    pretrain_steps: int = 0  # gradient steps on the demos alone before interaction
+
+
+@dataclass
 class EvalSettings:
     every: int = 5  # iterations between mean-policy evaluations (0: only at the end)
     episodes: int = 100

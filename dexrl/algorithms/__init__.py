@@ -7,12 +7,15 @@ An agent gives the experiment loop what it needs and nothing of how it learns:
   policy_record()  the policy, as dexrl-eval loads it
   state_dict() / load_state_dict()   everything needed to continue exactly
   needs_demos(cfg) (static) whether the config reads demonstrations
+  checks(cfg)      (static) (ok, key, expected, got) for each of the family's config values
+Agents are built from their config, the run's env (its sizes, task and reward) and the demos.
 """
 
-from ..config import PolicyGradientConfig
+from ..baselines import DDPGAgent
+from ..config import DDPGConfig, PolicyGradientConfig
 from .npg import PolicyGradientAgent
 
-AGENTS = {PolicyGradientConfig: PolicyGradientAgent}
+AGENTS = {PolicyGradientConfig: PolicyGradientAgent, DDPGConfig: DDPGAgent}
 
 
 def _agent_class(cfg):
@@ -27,8 +30,12 @@ def needs_demos(cfg) -> bool:
     return _agent_class(cfg).needs_demos(cfg)
 
 
-def build_agent(cfg, obs_dim: int, act_dim: int, demos=None):
-    return _agent_class(cfg)(cfg, obs_dim, act_dim, demos)
+def algorithm_checks(cfg) -> list[tuple]:
+    return _agent_class(cfg).checks(cfg)
 
 
-__all__ = ["AGENTS", "build_agent", "needs_demos", "PolicyGradientAgent"]
+def build_agent(cfg, env, demos=None):
+    return _agent_class(cfg)(cfg, env, demos)
+
+
+__all__ = ["AGENTS", "algorithm_checks", "build_agent", "needs_demos", "DDPGAgent", "PolicyGradientAgent"]

@@ -37,8 +37,23 @@ class PolicyGradientAgent:
         """BC pretraining or the demo term of eq. 6 read demonstrations."""
         return cfg.bc_epochs > 0 or (cfg.rl and cfg.lam0 > 0)
 
-    def __init__(self, cfg: PolicyGradientConfig, obs_dim: int, act_dim: int, demos: Optional[list[dict]] = None):
+    @staticmethod
+    def checks(cfg: PolicyGradientConfig) -> list[tuple]:
+        """(ok, key, expected, got) for each value of the family."""
+        return [
+            (cfg.step_size > 0, "algo.step_size", "> 0", cfg.step_size),
+            (cfg.bc_loss in ("nll", "mse"), "algo.bc_loss", "nll or mse", cfg.bc_loss),
+            (cfg.weighting in ("paper", "constant"), "algo.weighting", "paper or constant", cfg.weighting),
+            (cfg.step_rule in ("eq4", "kl"), "algo.step_rule", "eq4 or kl", cfg.step_rule),
+            (0 < cfg.gamma <= 1 and 0 <= cfg.gae_lambda <= 1, "algo.gamma/gae_lambda", "in (0, 1]",
+             (cfg.gamma, cfg.gae_lambda)),
+            (cfg.lam0 >= 0 and 0 < cfg.lam1 <= 1, "algo.lam0/lam1", "lam0 >= 0, lam1 in (0, 1]", (cfg.lam0, cfg.lam1)),
+            (cfg.bc_epochs >= 0, "algo.bc_epochs", ">= 0", cfg.bc_epochs),
+        ]
+
+    def __init__(self, cfg: PolicyGradientConfig, env, demos: Optional[list[dict]] = None):
         self.cfg = cfg
+        obs_dim, act_dim = env.task.obs_dim, env.task.act_dim
         if self.needs_demos(cfg) and not demos:
             raise ValueError(f"algo {cfg.name} needs demonstrations (bc_epochs={cfg.bc_epochs}, lam0={cfg.lam0}); "
                              "set demos.path")

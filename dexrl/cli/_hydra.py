@@ -4,16 +4,17 @@ import functools
 import os
 import sys
 import traceback
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
-from omegaconf import OmegaConf
+from omegaconf import MISSING, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from ..config import EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig
+from ..config import DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig
 
 CONF_DIR = Path(os.environ.get("DEXRL_CONF", Path(__file__).resolve().parents[2] / "conf"))
 
@@ -73,11 +74,19 @@ def friendly_errors(prog: str):
     return wrap
 
 
+@dataclass
+class RunSchema(ExperimentConfig):
+    """ExperimentConfig as Hydra's schema: algo takes the type of the algo group's own schema, any family."""
+
+    algo: Any = MISSING
+
+
 def register_configs() -> None:
     """The dataclass schemas that conf/'s YAML files name in their defaults lists."""
     cs = ConfigStore.instance()
-    cs.store(name="experiment_schema", node=ExperimentConfig)
+    cs.store(name="experiment_schema", node=RunSchema)
     cs.store(group="algo", name="policy_gradient_schema", node=PolicyGradientConfig)
+    cs.store(group="algo", name="ddpg_schema", node=DDPGConfig)
     cs.store(name="eval_schema", node=EvalConfig)
     cs.store(name="replay_schema", node=ReplayConfig)
     cs.store(name="generate_schema", node=GenerateConfig)

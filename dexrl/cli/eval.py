@@ -23,7 +23,7 @@ from omegaconf import OmegaConf
 from ..config import EvalConfig
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
-from ..policies import load_policy, make_actor
+from ..policies import load_policy, policy_actor
 from ..report.grid import write_grid
 from ..robustness import robustness_grid
 from ..video import record_episodes
@@ -39,7 +39,7 @@ def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:
     num_envs = cfg.num_envs or min(cfg.episodes, 100)
     env = make_env(cfg.task.name, num_envs=num_envs, reward=cfg.reward, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
-    stats = evaluate(env, make_actor(net), cfg.episodes, stochastic=cfg.stochastic)
+    stats = evaluate(env, policy_actor(net), cfg.episodes, stochastic=cfg.stochastic)
     result = {"task": cfg.task.name, "mass_scale": cfg.task.mass_scale, "size_scale": cfg.task.size_scale,
               "policy": str(cfg.policy), "episodes": cfg.episodes, "seed": cfg.seed,
               "success_rate": stats.success_rate, "mean_return": stats.mean_return,
@@ -53,7 +53,7 @@ def _actor(cfg: EvalConfig):
     """The policy file's actor, its sizes checked against the task's."""
     torch.set_num_threads(cfg.torch_threads)
     task = TASKS[check_task(cfg.task.name)]
-    return make_actor(load_policy(cfg.policy, task.obs_dim, task.act_dim))
+    return policy_actor(load_policy(cfg.policy, task.obs_dim, task.act_dim))
 
 
 def _fixed(key: str, scale) -> float:

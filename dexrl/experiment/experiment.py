@@ -23,13 +23,13 @@ from typing import Optional
 import torch
 from tqdm import tqdm
 
-from ..algorithms import build_agent, needs_demos
+from ..algorithms import algorithm_checks, build_agent, needs_demos
 from ..collectors import EpisodeSampler, episode_stats
 from ..demos import load_demos
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
 from .checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
-from ..config import ExperimentConfig, PolicyGradientConfig
+from ..config import ExperimentConfig
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
@@ -62,17 +62,7 @@ def validate(cfg: ExperimentConfig) -> None:
         (cfg.checkpoint_every >= 1, "checkpoint_every", ">= 1", cfg.checkpoint_every),
         (cfg.demos.source in ("file", "none"), "demos.source", "file or none", cfg.demos.source),
     ]
-    if isinstance(cfg.algo, PolicyGradientConfig):  # each algorithm family checks its own values
-        a = cfg.algo
-        checks += [
-            (a.step_size > 0, "algo.step_size", "> 0", a.step_size),
-            (a.bc_loss in ("nll", "mse"), "algo.bc_loss", "nll or mse", a.bc_loss),
-            (a.weighting in ("paper", "constant"), "algo.weighting", "paper or constant", a.weighting),
-            (a.step_rule in ("eq4", "kl"), "algo.step_rule", "eq4 or kl", a.step_rule),
-            (0 < a.gamma <= 1 and 0 <= a.gae_lambda <= 1, "algo.gamma/gae_lambda", "in (0, 1]", (a.gamma, a.gae_lambda)),
-            (a.lam0 >= 0 and 0 < a.lam1 <= 1, "algo.lam0/lam1", "lam0 >= 0, lam1 in (0, 1]", (a.lam0, a.lam1)),
-            (a.bc_epochs >= 0, "algo.bc_epochs", ">= 0", a.bc_epochs),
-        ]
+    checks += algorithm_checks(cfg.algo)  # each algorithm family checks its own values
     for ok, key, expected, got in checks:
         if not ok:
             raise ValueError(f"{key} must be {expected}, got {got!r}")
@@ -100,7 +90,7 @@ class Experiment:
         self.env = make_env(task.name, num_envs, cfg.reward.type, seed=cfg.seed, **options)
         self.eval_env = make_env(task.name, min(cfg.eval.episodes, 100), cfg.reward.type, seed=cfg.seed + 1_000_003,
                                  **options)
-        self.agent = build_agent(cfg.algo, self.env.task.obs_dim, self.env.task.act_dim, self.demos)
+        self.agent = build_agent(cfg.algo, self.env, self.demos)
         self.sampler = EpisodeSampler(self.env, self.agent.actor, cfg.trajectories_per_iter)
         self.iteration, self.env_steps, self.wall_time, self.history = 0, 0, 0.0, []
         self.started = False  # BC pretraining done

@@ -4,33 +4,53 @@ import zipfile
 from pathlib import Path
 
 import torch
+from tensordict.nn import TensorDictModule
 
-from .gaussian_mlp import GaussianMLP, check_sizes
+from .deterministic_mlp import DeterministicMLP
+from .gaussian_mlp import GaussianMLP, check_sizes, make_actor
 from .mjrl import load_mjrl_policy
 
-FORMAT = "dexrl-policy/1"
+FORMAT = "dexrl-policy/1"  # a GaussianMLP
+DETERMINISTIC_FORMAT = "dexrl-deterministic-policy/1"  # a DeterministicMLP (DDPG's actor)
+
+Policy = GaussianMLP | DeterministicMLP
 
 
-def policy_record(net: GaussianMLP) -> dict:
+def policy_record(net: Policy) -> dict:
     """What a checkpoint stores to rebuild the policy: sizes and tensors only."""
+    if isinstance(net, DeterministicMLP):
+        return {"format": DETERMINISTIC_FORMAT, "obs_dim": net.obs_dim, "act_dim": net.act_dim,
+                "hidden_sizes": list(net.hidden_sizes), "state_dict": net.state_dict()}
     return {"format": FORMAT, "obs_dim": net.obs_dim, "act_dim": net.act_dim,
             "hidden_sizes": list(net.hidden_sizes), "min_log_std": net.min_log_std,
             "state_dict": net.state_dict()}
 
 
-def policy_from_record(record: dict, path="policy") -> GaussianMLP:
-    if not isinstance(record, dict) or record.get("format") != FORMAT:
-        raise ValueError(f"{path} is not a dexrl policy (expected format {FORMAT!r})")
-    net = GaussianMLP(record["obs_dim"], record["act_dim"], record["hidden_sizes"], min_log_std=record["min_log_std"])
+def policy_from_record(record: dict, path="policy") -> Policy:
+    kind = record.get("format") if isinstance(record, dict) else None
+    if kind == FORMAT:
+        net = GaussianMLP(record["obs_dim"], record["act_dim"], record["hidden_sizes"],
+                          min_log_std=record["min_log_std"])
+    elif kind == DETERMINISTIC_FORMAT:
+        net = DeterministicMLP(record["obs_dim"], record["act_dim"], record["hidden_sizes"])
+    else:
+        raise ValueError(f"{path} is not a dexrl policy (expected format {FORMAT!r} or {DETERMINISTIC_FORMAT!r})")
     net.load_state_dict(record["state_dict"])
     return net
 
 
-def save_policy(net: GaussianMLP, path) -> None:
+def policy_actor(net: Policy):
+    """The TorchRL actor of a loaded policy; a deterministic policy acts the same in every exploration mode."""
+    if isinstance(net, DeterministicMLP):
+        return TensorDictModule(net, in_keys=["observation"], out_keys=["action"])
+    return make_actor(net)
+
+
+def save_policy(net: Policy, path) -> None:
     torch.save(policy_record(net), path)
 
 
-def load_policy(path, obs_dim: int | None = None, act_dim: int | None = None) -> GaussianMLP:
+def load_policy(path, obs_dim: int | None = None, act_dim: int | None = None) -> Policy:
     """A dexrl policy file, a dexrl run checkpoint (its policy) or an mjrl policy pickle."""
     path = Path(path)
     if not path.is_file():

@@ -1,0 +1,284 @@
+"""DDPG and DDPGfD: n-step targets, the replay memory, the loss terms, and runs through the Experiment."""
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from shared_data import DOOR_DEMOS, needs_shared
+from tensordict import TensorDict
+from torchrl.modules import Actor, ValueOperator
+
+from dexrl.baselines import DDPGfDLoss, ReplayMemory, episode_transitions
+from dexrl.baselines.critic import QCritic
+from dexrl.baselines.segment_tree import MinTree, SumTree
+from dexrl.cli._hydra import CONF_DIR, register_configs
+from dexrl.cli.eval import run_eval
+from dexrl.config import DDPGConfig, EvalConfig, TaskConfig
+from dexrl.experiment import Experiment
+from dexrl.experiment.experiment import validate
+from dexrl.policies import DeterministicMLP, load_policy, policy_actor
+
+TINY = ["iterations=2", "trajectories_per_iter=4", "num_envs=4", "eval.episodes=2", "eval.every=1", "wandb=false",
+        "progress=false", "threads=1", f"demos.path={DOOR_DEMOS}", "algo.hidden_sizes=[16,16]",
+        "algo.batch_size=16", "algo.buffer_size=1000", "algo.update_to_data=0.02"]
+
+
+def composed(*overrides):
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return OmegaConf.to_object(compose(config_name="config", overrides=list(overrides)))
+
+
+# ---------------------------------------------------------------- configs
+
+
+@pytest.mark.parametrize("task", ["relocate", "pen", "door", "hammer"])
+@pytest.mark.parametrize("reward", ["shaped", "sparse"])
+def test_ddpg_configs_compose_into_typed_objects(task, reward):
+    ddpg, ddpgfd = (composed(f"algo={a}", f"task={task}", f"reward={reward}") for a in ("ddpg", "ddpgfd"))
+    for cfg in (ddpg, ddpgfd):
+        validate(cfg)
+        assert isinstance(cfg.algo, DDPGConfig) and cfg.task.name == task
+    assert ddpg.algo.name == "ddpg" and not (ddpg.algo.demos_in_buffer or ddpg.algo.prioritized)
+    assert (ddpg.algo.nstep_weight, ddpg.algo.actor_l2, ddpg.algo.critic_l2) == (0.0, 0.0, 1e-2)
+    a = ddpgfd.algo  # DDPGfD's four parts on DDPG's values
+    assert a.name == "ddpgfd" and a.demos_in_buffer and a.prioritized and a.demo_bonus > 0
+    assert a.n_step == 10 and a.nstep_weight == 1.0 and a.actor_l2 > 0 and a.critic_l2 > 0
+    assert (a.hidden_sizes, a.tau, a.gamma) == (ddpg.algo.hidden_sizes, ddpg.algo.tau, ddpg.algo.gamma)
+
+
+def test_bad_ddpg_values_are_refused_before_work():
+    with pytest.raises(ValueError, match=r"algo.tau must be in \(0, 1\], got 0.0"):
+        validate(composed("algo=ddpg", "algo.tau=0"))
+    with pytest.raises(ValueError, match="algo.noise must be ou or gaussian, got 'pink'"):
+        validate(composed("algo=ddpg", "algo.noise=pink"))
+    with pytest.raises(ValueError, match=r"algo.nstep_weight must be >= 0, and 0 unless algo.n_step > 1"):
+        validate(composed("algo=ddpgfd", "algo.n_step=1"))
+    with pytest.raises(ValueError, match="algo.pretrain_steps must be >= 0, and 0 unless algo.demos_in_buffer"):
+        validate(composed("algo=ddpg", "algo.pretrain_steps=10"))
+    with pytest.raises(Exception, match="taau"):
+        composed("algo=ddpg", "algo.taau=0.1")
+    with pytest.raises(ValueError, match="algo.step_size must be > 0, got -1.0"):  # the NPG family's own checks
+        validate(composed("algo=dapg", "algo.step_size=-1"))
+
+
+# ---------------------------------------------------------------- n-step targets
+
+
+def test_nstep_targets_match_a_hand_computation():
+    """gamma 0.5, n 3. Row 0 terminates at t=3 (t=4, 5 belong to the next episode: masked out);
+    row 1 is cut by the time limit at t=5 (truncated: still bootstrapped)."""
+    E, T = 2, 6
+    reward = torch.tensor([[1.0, 2, 3, 4, 9, 9], [1, 1, 1, 1, 1, 1]]).unsqueeze(-1)
+    done = torch.zeros(E, T, 1, dtype=torch.bool)
+    done[0, 3] = done[1, 5] = True
+    terminated = torch.zeros_like(done)
+    terminated[0, 3] = True
+    next_obs = (10 * torch.arange(E).unsqueeze(1) + torch.arange(T) + 1).float().unsqueeze(-1)  # s_{t+1}
+    episodes = TensorDict(observation=next_obs - 1, action=torch.zeros(E, T, 1),
+                          next=TensorDict(observation=next_obs, reward=reward, done=done, terminated=terminated,
+                                          batch_size=[E, T]),
+                          mask=torch.tensor([[1, 1, 1, 1, 0, 0], [1, 1, 1, 1, 1, 1]], dtype=torch.bool),
+                          batch_size=[E, T])
+    out = episode_transitions(episodes, gamma=0.5, n_step=3, is_demo=False)
+    n = out["nstep"]
+    # row 0: 1 + .5*2 + .25*3; 2 + .5*3 + .25*4; 3 + .5*4; 4 -- row 1: 1.75 until the last two steps
+    assert n["reward"][:, 0].tolist() == [2.75, 4.5, 5.0, 4.0, 1.75, 1.75, 1.75, 1.75, 1.5, 1.0]
+    assert n["steps"][:, 0].tolist() == [3, 3, 2, 1, 3, 3, 3, 3, 2, 1]
+    assert n["observation"][:, 0].tolist() == [3, 4, 4, 4, 13, 14, 15, 16, 16, 16]  # s_{t+k}
+    # a window that reaches the termination carries it; the time-limit end is not terminal
+    assert n["terminated"][:, 0].tolist() == [False, True, True, True] + [False] * 6
+    assert n["done"][:, 0].tolist() == [False, True, True, True, False, False, False, True, True, True]
+    assert out["next", "reward"][:, 0].tolist() == [1, 2, 3, 4, 1, 1, 1, 1, 1, 1]  # the 1-step ones, unchanged
+    assert not out["is_demo"].any() and out.batch_size == (10,)
+
+
+def constant_critic_loss(q: float, gamma: float, **kw) -> DDPGfDLoss:
+    """Actor and critic whose last layers are zero but the critic's bias: Q = q everywhere."""
+    actor_net, critic = DeterministicMLP(1, 1, (4,)), QCritic(1, 1, (4,))
+    with torch.no_grad():
+        for net in (actor_net.net[-1], critic.net[-1]):
+            net.weight.zero_()
+            net.bias.zero_()
+        critic.net[-1].bias.fill_(q)
+    return DDPGfDLoss(Actor(actor_net, in_keys=["observation"]),
+                      ValueOperator(critic, in_keys=["observation", "action"]), gamma=gamma, **kw)
+
+
+def test_loss_targets_weights_and_td_errors_by_hand():
+    """Q = 1, gamma 0.5. 1-step targets r + 0.5 (1 - term) Q: [1.5, 2]; n-step R + 0.5^k (1 - term) Q."""
+    loss = constant_critic_loss(1.0, 0.5, nstep_weight=2.0)
+    f, t = False, True
+    batch = TensorDict(
+        observation=torch.zeros(2, 1), action=torch.zeros(2, 1), priority_weight=torch.tensor([1.0, 0.5]),
+        next=TensorDict(observation=torch.zeros(2, 1), reward=torch.tensor([[1.0], [2.0]]),
+                        done=torch.tensor([[f], [t]]), terminated=torch.tensor([[f], [t]]), batch_size=[2]),
+        nstep=TensorDict(observation=torch.zeros(2, 1), reward=torch.tensor([[3.0], [1.0]]),
+                         done=torch.tensor([[f], [f]]), terminated=torch.tensor([[f], [f]]),
+                         steps=torch.tensor([[2], [3]]), batch_size=[2]),
+        batch_size=[2])
+    out = loss(batch)
+    assert out["td_error"].tolist() == [0.25, 1.0]  # (1 - 1.5)², (1 - 2)²: the priorities' δ²
+    assert out["loss_value"].item() == pytest.approx((1.0 * 0.25 + 0.5 * 1.0) / 1.5)  # importance-weighted mean
+    # n-step targets 3 + 0.25 = 3.25 and 1 + 0.125 = 1.125
+    nstep = (1.0 * (1 - 3.25) ** 2 + 0.5 * (1 - 1.125) ** 2) / 1.5
+    assert out["loss_value_nstep"].item() == pytest.approx(2.0 * nstep)
+    assert out["loss_actor"].item() == pytest.approx(-1.0)
+
+
+def test_each_loss_term_sends_gradients_only_to_its_own_network():
+    torch.manual_seed(0)
+    actor_net, critic = DeterministicMLP(3, 2, (8,)), QCritic(3, 2, (8,))
+    loss = DDPGfDLoss(Actor(actor_net, in_keys=["observation"]),
+                      ValueOperator(critic, in_keys=["observation", "action"]), gamma=0.9, nstep_weight=1.0,
+                      actor_l2=0.1, critic_l2=0.1)
+    nxt = TensorDict(observation=torch.randn(5, 3), reward=torch.randn(5, 1), done=torch.zeros(5, 1, dtype=bool),
+                     terminated=torch.zeros(5, 1, dtype=bool), batch_size=[5])
+    batch = TensorDict(observation=torch.randn(5, 3), action=torch.rand(5, 2) * 2 - 1, next=nxt,
+                       nstep=nxt.clone().set("steps", torch.full((5, 1), 3)), batch_size=[5])
+    owner = {"loss_actor": "actor", "loss_l2_actor": "actor", "loss_value": "critic", "loss_value_nstep": "critic",
+             "loss_l2_value": "critic"}
+    for term, net in owner.items():
+        for p in loss.parameters():
+            p.grad = None
+        loss(batch.clone())[term].backward()
+        touched = {name for name, module in (("actor", actor_net), ("critic", critic))
+                   if any(p.grad is not None and p.grad.abs().sum() > 0 for p in module.parameters())}
+        assert touched == {net}, term
+        targets = [p for k, p in loss.named_parameters() if k.startswith("target_")]
+        assert all(p.grad is None for p in targets), term
+
+
+# ---------------------------------------------------------------- replay memory
+
+
+def transitions(values, is_demo: bool) -> TensorDict:
+    v = torch.as_tensor(values, dtype=torch.float32).unsqueeze(-1)
+    return TensorDict(observation=v, action=v, is_demo=torch.full((len(v),), is_demo), batch_size=[len(v)])
+
+
+def test_segment_trees_sum_min_and_search():
+    s, m = SumTree(5), MinTree(5)
+    s[[0, 1, 2, 3, 4]] = torch.tensor([1.0, 2, 0, 3, 4])
+    m[[0, 1, 3]] = torch.tensor([5.0, 2, 7])
+    assert (s.query(0, 5), s.query(1, 4), m.query(0, 5), m.query(2, 3)) == (10.0, 5.0, 2.0, float("inf"))
+    # cumulative sums 1, 3, 3, 6, 10: the first leaf whose running sum exceeds each mass (zero leaves never)
+    assert s.scan_lower_bound([0.0, 0.99, 1.0, 2.9, 3.0, 5.5, 6.0, 9.99]).tolist() == [0, 0, 1, 1, 3, 3, 4, 4]
+    s[[1, 1]] = torch.tensor([10.0, 0.5])  # a repeated index keeps the last value
+    assert s.query(0, 5) == 8.5
+
+
+def test_demo_transitions_survive_a_full_buffer():
+    memory = ReplayMemory(capacity=5, batch_size=4, demos=transitions([100, 101, 102], True))
+    memory.extend(transitions(range(4), False))
+    memory.extend(transitions(range(4, 8), False))
+    stored = memory.buffer.storage[: len(memory)]
+    assert len(memory) == 8 and memory.demos == 3
+    # slots 0-2: the demos; slots 3-7: a ring over the agent's transitions (4 went to slot 7, 5-7 over 0-2)
+    assert stored["observation"][:, 0].tolist() == [100, 101, 102, 5, 6, 7, 3, 4]
+    assert stored["is_demo"].tolist() == [True] * 3 + [False] * 5
+    memory.extend(transitions(range(8, 20), False))  # more than the ring at once: the newest 5, from slot 6 on
+    assert memory.buffer.storage[: len(memory)]["observation"][:, 0].tolist() == [100, 101, 102, 17, 18, 19, 15, 16]
+
+
+def test_priorities_come_from_td_errors_and_demos_keep_their_bonus():
+    alpha, beta, eps, bonus = 0.5, 1.0, 0.01, 0.5
+    memory = ReplayMemory(capacity=4, batch_size=2, demos=transitions([100, 101], True), prioritized=True,
+                          alpha=alpha, beta=beta, eps=eps, demo_bonus=bonus)
+    memory.extend(transitions([0, 1, 2], False))
+    batch = memory.buffer.storage[torch.tensor([0, 1, 2, 3, 4])]
+    memory.update_priority(batch, torch.tensor([0.2, 0.0, 0.3, 0.7, 0.0]))
+    tree = memory.buffer.sampler._sum_tree
+    expected = [(0.2 + bonus + eps) ** alpha, (0.0 + bonus + eps) ** alpha, (0.3 + eps) ** alpha,
+                (0.7 + eps) ** alpha, (0.0 + eps) ** alpha]
+    assert tree[torch.arange(5)].tolist() == pytest.approx(expected, rel=1e-6)
+    sample = memory.sample()
+    # importance weights (p_i / p_min)^-beta, p_min the smallest (here that of slot 4)
+    weights = [(expected[i] / expected[4]) ** -beta for i in sample["index"].tolist()]
+    assert sample["priority_weight"].tolist() == pytest.approx(weights, rel=1e-6)
+    assert sample["is_demo"].tolist() == [i < 2 for i in sample["index"].tolist()]
+
+
+def test_memory_state_round_trips_exactly():
+    def filled():
+        torch.manual_seed(3)
+        m = ReplayMemory(capacity=6, batch_size=3, demos=transitions([100, 101], True), prioritized=True)
+        m.extend(transitions(range(9), False))
+        return m
+
+    a = filled()
+    a.update_priority(a.sample(), torch.tensor([0.5, 1.0, 2.0]))
+    state = a.state_dict()
+    b = filled()
+    b.load_state_dict(state)
+    for _ in range(3):
+        sa, sb = a.sample(), b.sample()
+        assert torch.equal(sa["index"], sb["index"]) and torch.equal(sa["priority_weight"], sb["priority_weight"])
+    assert torch.equal(a.buffer.storage[:8]["observation"], b.buffer.storage[:8]["observation"])
+    a.extend(transitions([50], False))
+    b.extend(transitions([50], False))
+    assert torch.equal(a.buffer.storage[:8]["observation"], b.buffer.storage[:8]["observation"])
+
+
+# ---------------------------------------------------------------- runs
+
+
+def metrics(run: Path) -> dict:
+    scalars = run / "metrics" / "scalars"
+    return {p.relative_to(scalars).as_posix(): p.read_text() for p in sorted(scalars.rglob("*.csv"))
+            if p.parent.name != "time"}
+
+
+@needs_shared
+@pytest.mark.parametrize("algo,reward", [("ddpg", "shaped"), ("ddpgfd", "sparse")])
+def test_two_iterations_end_to_end_and_the_policy_evaluates(tmp_path, algo, reward):
+    run = tmp_path / algo
+    extra = ["algo.pretrain_steps=5"] if algo == "ddpgfd" else []
+    summary = Experiment(composed(f"algo={algo}", f"reward={reward}", *TINY, *extra), run).run()
+    assert json.loads((run / "summary.json").read_text()) == summary
+    assert summary["env_steps"] == 2 * 4 * 200 and summary["iterations"] == 2
+    scalars = run / "metrics" / "scalars"
+    steps = [float(r.split(",")[1]) for r in (scalars / "ddpg" / "gradient_steps.csv").read_text().split()]
+    assert steps == [16.0, 16.0]  # 0.02 gradient steps per env step: 800 * 0.02 per iteration
+    buffer = [float(r.split(",")[1]) for r in (scalars / "ddpg" / "buffer_size.csv").read_text().split()]
+    if algo == "ddpgfd":  # the 25 replayed demos (6729 steps) stay; the 1000 agent slots fill, then cycle
+        assert buffer == [6729 + 800, 6729 + 1000]
+        assert (scalars / "pretrain" / "gradient_steps.csv").read_text().strip() == "0,5.0"
+    else:
+        assert buffer == [800, 1000]
+    assert (scalars / "eval" / "success_rate.csv").read_text().count("\n") == 3
+    net = load_policy(run / "policy.pt", 39, 28)
+    assert isinstance(net, DeterministicMLP) and net.hidden_sizes == (16, 16)
+    result = run_eval(EvalConfig(task=TaskConfig("door"), policy=str(run / "policy.pt"), episodes=2, threads=1),
+                      tmp_path / "eval")
+    assert result["episodes"] == 2 and 0.0 <= result["success_rate"] <= 1.0
+
+
+@needs_shared
+@pytest.mark.parametrize("algo,reward", [("ddpg", "shaped"), ("ddpgfd", "sparse")])
+def test_resume_equals_an_uninterrupted_run(tmp_path, algo, reward):
+    """A run stopped after its iteration-2 checkpoint and resumed to 3 ends as one run straight to 3."""
+    args = [f"algo={algo}", f"reward={reward}", *TINY, "checkpoint_every=1", "algo.noise=ou"]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    Experiment(composed(*args, "iterations=3"), whole).run()
+    Experiment(composed(*args, "iterations=2"), cut).run()
+    Experiment(composed(*args, "iterations=3", "resume=true"), cut).run()
+    assert metrics(cut) == metrics(whole)
+    a, b = (torch.load(r / "policy.pt", weights_only=True)["state_dict"] for r in (whole, cut))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_deterministic_actor_ignores_exploration_and_has_a_policy_file(tmp_path):
+    net = DeterministicMLP(4, 2, (8,))
+    from dexrl.policies import save_policy
+    save_policy(net, tmp_path / "p.pt")
+    loaded = load_policy(tmp_path / "p.pt", 4, 2)
+    obs = torch.randn(3, 4)
+    assert torch.equal(loaded(obs), net(obs)) and loaded(obs).abs().max() <= 1
+    td = policy_actor(loaded)(TensorDict(observation=obs, batch_size=[3]))
+    assert torch.equal(td["action"], net(obs))
+    with pytest.raises(ValueError, match="outputs actions of size 2, the task expects 28"):
+        load_policy(tmp_path / "p.pt", 4, 28)
