@@ -65,6 +65,10 @@ def sweep(tmp_path_factory) -> Path:
     (garbled / ".hydra").mkdir(parents=True)
     (garbled / ".hydra" / "config.yaml").write_text("task: [unclosed\n")
     (root / "multirun.yaml").write_text("hydra: {}\n")
+    for tool, config in (("replay", "task: {name: door}\npath: demos.pickle\n"),
+                         ("generate", "task: {name: door}\npolicy: expert.pickle\nnoise: 0.1\n")):
+        (root / "demos" / tool / ".hydra").mkdir(parents=True)  # dexrl-demos folders: neither runs nor evaluations
+        (root / "demos" / tool / ".hydra" / "config.yaml").write_text(config)
     evaluation = root / "eval" / "relocate"
     write_grid([{"mass_scale": m, "size_scale": s, "success_rate": v, "mean_return": 1.0, "episodes": 10}
                 for (m, s), v in zip([(0.5, 0.8), (0.5, 1.2), (1.5, 0.8), (1.5, 1.2)], [1.0, 0.9, 0.4, 0.1])],

@@ -12,7 +12,7 @@ RUN_FILES = ("config.json", "summary.json", FAILURE_FILE)
 
 
 def _kind(path: Path) -> str:
-    """"run", "eval" or "" (neither: look inside)."""
+    """"run", "eval", "other" (another tool's folder, e.g. dexrl-demos') or "" (none: look inside)."""
     if any((path / f).is_file() for f in RUN_FILES):
         return "run"
     if (path / EPISODES).is_file() or (path / GRID_CSV).is_file():
@@ -24,7 +24,9 @@ def _kind(path: Path) -> str:
         config = yaml.safe_load(hydra_config.read_text())
     except (OSError, ValueError, yaml.YAMLError):
         return "run"  # read_run says why it is skipped
-    return "eval" if isinstance(config, dict) and "policy" in config and "algo" not in config else "run"
+    if not isinstance(config, dict) or "algo" in config:
+        return "run"
+    return "eval" if "policy" in config and "noise" not in config else "other"  # noise: dexrl-demos generate
 
 
 def discover(dirs: list[Path]) -> tuple[list[Run], list[Evaluation], list[Skipped]]:
@@ -36,9 +38,9 @@ def discover(dirs: list[Path]) -> tuple[list[Run], list[Evaluation], list[Skippe
             continue
         seen.add(path.resolve())
         kind = _kind(path)
-        if kind:
+        if kind in ("run", "eval"):
             found = read_run(path) if kind == "run" else read_evaluation(path)
             {Run: runs, Evaluation: evaluations, Skipped: skipped}[type(found)].append(found)
-            continue
-        pending[:0] = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith("."))
+        elif not kind:
+            pending[:0] = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith("."))
     return runs, evaluations, skipped

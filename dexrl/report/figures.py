@@ -6,6 +6,7 @@ from typing import Optional
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import EngFormatter, MaxNLocator
 
 from .curves import bands_by_task
 from .runs import Run
@@ -39,6 +40,9 @@ def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optiona
                 ax.fill_between(b.x, b.low, b.high, color=colors[method], alpha=0.2, linewidth=0)
             ax.set_title(f"{task}: {policy}")
             ax.set_xlabel(AXES[x])
+            if x == "env_steps":
+                ax.xaxis.set_major_locator(MaxNLocator(5))
+                ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 200k, 1.5M
             ax.set_ylabel(METRICS[metric])
             if metric == "success_rate":
                 ax.set_ylim(-0.02, 1.02)
