@@ -51,6 +51,8 @@ def test_replaying_the_human_door_demos_matches_their_returns(tmp_path):
     assert abs(median - 1) < 0.03
     demo11 = lines[1 + 11].split()
     assert float(demo11[1]) == pytest.approx(1476.2, abs=0.1) and float(demo11[2]) == pytest.approx(1476.4, abs=0.5)
+    # ALGORITHMS.md: only 6 of the 25 human door demos meet the success criterion
+    assert sum(line.split()[-1] == "True" for line in lines[1:-1]) == 6
 
 
 @needs_shared

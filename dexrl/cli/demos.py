@@ -34,9 +34,9 @@ def _replay(cfg) -> None:
     demos = load_demos(config.path, config.task.name)
     check_replayable(demos, config.path)
     result = replay_demos(config.task.name, demos, skip=config.skip)
-    print(f"{'demo':>4} {'recorded':>10} {'replayed':>10} {'ratio':>7}")
+    print(f"{'demo':>4} {'recorded':>10} {'replayed':>10} {'ratio':>7} {'goal_steps':>10} {'success':>7}")
     for i, (rec, rep, ratio) in enumerate(zip(result.recorded, result.replayed, result.ratios)):
-        print(f"{i:>4} {rec:>10.1f} {rep:>10.1f} {ratio:>7.4f}")
+        print(f"{i:>4} {rec:>10.1f} {rep:>10.1f} {ratio:>7.4f} {result.goal_steps[i]:>10} {result.success[i]!s:>7}")
     print(f"median_ratio={result.median_ratio:.4f}")
 
 

@@ -17,6 +17,8 @@ from ..envs import make_env
 class ReplayResult:
     recorded: np.ndarray  # (D,) recorded returns
     replayed: np.ndarray  # (D,) returns of the replayed actions
+    goal_steps: np.ndarray  # (D,) steps at which the goal held in the replay
+    success: np.ndarray  # (D,) bool: the task's success criterion on the replay
 
     @property
     def ratios(self) -> np.ndarray:
@@ -39,11 +41,14 @@ def replay_demos(task: str, demos: list[dict], skip: int = 0) -> ReplayResult:
     for i, d in enumerate(demos):
         actions[: lengths[i], i] = d["actions"]
     rewards = np.zeros((lengths.max(), len(demos)))
+    goals = np.zeros((lengths.max(), len(demos)), bool)
     for t in range(lengths.max()):  # stepped past the horizon: a demo runs to its own length
         td = env.step(td.set("action", torch.from_numpy(actions[t])))["next"]
         rewards[t] = td["reward"][:, 0].numpy()
+        goals[t] = td["goal_achieved"][:, 0].numpy()
     steps = np.arange(lengths.max())[:, None]
     keep = (steps >= skip) & (steps < lengths[None])
     replayed = (rewards * keep).sum(0)
     recorded = np.array([np.asarray(d["rewards"])[skip:].sum() for d in demos])
-    return ReplayResult(recorded, replayed)
+    goal_steps = (goals & (steps < lengths[None])).sum(0)
+    return ReplayResult(recorded, replayed, goal_steps, goal_steps > env.task.success_steps)
