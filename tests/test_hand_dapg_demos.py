@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from dexrl.demos.hand_dapg import load_hand_dapg_demos
+from dexrl.policies.mjrl import load_mjrl_policy
 from shared_data import DOOR_DEMOS, needs_shared
 
 
@@ -57,12 +58,14 @@ def test_empty_demo_file(tmp_path):
         load_hand_dapg_demos(bad)
 
 
-def test_disallowed_global_is_not_executed(tmp_path):
+@pytest.mark.parametrize("loader", [load_hand_dapg_demos, load_mjrl_policy])
+def test_disallowed_global_is_not_executed(tmp_path, loader):
+    """Both restricted unpicklers refuse a global outside their allowlist before calling it."""
     marker = tmp_path / "pwned"
     bad = tmp_path / "evil.pickle"
     bad.write_bytes(b"cos\nsystem\n(S'touch " + str(marker).encode() + b"'\ntR.")
     with pytest.raises(ValueError, match=r"evil\.pickle.*refusing to load global os\.system"):
-        load_hand_dapg_demos(bad)
+        loader(bad)
     assert not marker.exists()
 
 

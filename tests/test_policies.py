@@ -144,15 +144,6 @@ def test_not_an_mjrl_policy(tmp_path):
         load_mjrl_policy(bad)
 
 
-def test_policy_loader_refuses_other_globals(tmp_path):
-    marker = tmp_path / "pwned"
-    bad = tmp_path / "evil.pickle"
-    bad.write_bytes(b"cos\nsystem\n(S'touch " + str(marker).encode() + b"'\ntR.")
-    with pytest.raises(ValueError, match=r"evil\.pickle.*refusing to load global os\.system"):
-        load_mjrl_policy(bad)
-    assert not marker.exists()
-
-
 def test_policy_loader_getattr_only_on_variable_functions(tmp_path):
     bad = tmp_path / "getattr.pickle"
     bad.write_bytes(b"cbuiltins\ngetattr\n(S'abc'\nS'upper'\ntR.")
