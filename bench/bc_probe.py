@@ -1,0 +1,50 @@
+"""Does behaviour cloning alone ever open the door? Success of cloned policies on door.
+
+Clones the 25 human door demonstrations (or only the 6 that meet the success
+criterion when replayed) with each BC loss for 5 and 30 epochs, and scores
+each policy's mean and sampled actions on 100 fresh episodes. With the sparse
+reward, DAPG's RL term has no signal until some sampled episode reaches the
+goal, so this is the first thing to know about a sparse run.
+
+    python bench/bc_probe.py
+"""
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dexrl.demos import load_demos
+from dexrl.demos.replay import replay_demos
+from dexrl.envs import make_env
+from dexrl.evaluation import evaluate
+from dexrl.losses import behaviour_cloning, set_normalisation_from_demos
+from dexrl.policies import GaussianMLP, make_actor
+
+DEMOS = Path(__file__).resolve().parents[2] / "shared/demos/hand_dapg/door-v0_demos.pickle"
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    demos = load_demos(DEMOS, "door")
+    replay = replay_demos("door", demos)
+    print("demos meeting the success criterion on replay:", int(replay.success.sum()), "goal steps:", replay.goal_steps)
+    successful = [d for d, ok in zip(demos, replay.success) if ok]
+    env = make_env("door", 100, seed=5, threads=1)
+    for name, subset in (("all", demos), ("successful", successful)):
+        for loss in ("mse", "nll"):
+            for epochs in (5, 30):
+                torch.manual_seed(0)
+                obs = torch.tensor(np.concatenate([d["observations"] for d in subset]), dtype=torch.float32)
+                act = torch.tensor(np.concatenate([d["actions"] for d in subset]), dtype=torch.float32)
+                net = GaussianMLP(39, 28)
+                set_normalisation_from_demos(net, obs, act)
+                behaviour_cloning(net, obs, act, epochs=epochs, loss_type=loss)
+                mean = evaluate(env, make_actor(net), 100).success_rate
+                sampled = evaluate(env, make_actor(net), 100, stochastic=True).success_rate
+                print(f"{name} {loss} {epochs} mean {mean} sampled {sampled} "
+                      f"log_std {net.log_std.mean().item():.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
