@@ -221,6 +221,9 @@ def test_memory_state_round_trips_exactly():
     a.extend(transitions([50], False))
     b.extend(transitions([50], False))
     assert torch.equal(a.buffer.storage[:8]["observation"], b.buffer.storage[:8]["observation"])
+    half = ReplayMemory(capacity=100, batch_size=3)
+    half.extend(transitions(range(5), False))
+    assert half.state_dict()["data"]["observation"].untyped_storage().nbytes() == 5 * 4  # not the 100 slots
 
 
 # ---------------------------------------------------------------- runs

@@ -121,7 +121,8 @@ class ReplayMemory:
     # -- checkpoints -----------------------------------------------------------
     def state_dict(self) -> dict:
         n = len(self.buffer)
-        return {"size": n, "data": self.buffer.storage[:n].to_dict() if n else None,
+        data = self.buffer.storage[:n].clone().to_dict() if n else None  # a copy: a view would save all capacity
+        return {"size": n, "data": data,
                 "sampler": self.buffer.sampler.state_dict(), "writer": self.writer.state_dict(),
                 "generator": self.generator.get_state()}
 
