@@ -1,7 +1,8 @@
 """NPG, BC and DAPG as one on-policy agent (paper sections V and VI).
 
 One iteration: GAE advantages on the sampled episodes (torchrl's estimator with
-the time-feature value baseline), whitened; the gradient of eq. 6 from
+the time-feature value baseline), whitened — or zero when every sampled reward
+is the same, so that no step follows the baseline's noise; the gradient of eq. 6 from
 `DAPGLoss` (its demo term vanishes for lam0 = 0, which is NPG); one normalized
 natural-gradient step; the log-std floor; the value baseline refitted on
 discounted returns. BC pretraining on the demonstrations comes first.
@@ -91,7 +92,12 @@ class PolicyGradientAgent:
             returns = reward2go(batch["next", "reward"], batch["next", "done"], self.cfg.gamma, time_dim=-2)
         rl = batch[mask].select("observation", "action", "advantage", "step_count")
         advantage = rl["advantage"][:, 0]
-        rl["advantage"] = (advantage - advantage.mean()) / (advantage.std() + 1e-6)
+        rewards = batch["next", "reward"][mask]
+        # every reward equal (a sparse reward never reached): the advantages are only the
+        # baseline's fitting error, and whitening would blow that noise up to unit scale
+        signal = bool(rewards.max() > rewards.min())
+        whitened = (advantage - advantage.mean()) / (advantage.std() + 1e-6)
+        rl["advantage"] = whitened if signal else torch.zeros_like(advantage)
         inputs = TensorDict(rl=rl.exclude("step_count"), iteration=torch.tensor(self.iteration - 1), batch_size=[])
         if self.demos is not None and self.cfg.lam0 > 0:
             inputs["demo"] = self.demos
@@ -114,7 +120,8 @@ class PolicyGradientAgent:
             "npg/loss_pg": losses["loss_pg"].item(), "npg/loss_demo": losses["loss_demo"].item(),
             "npg/demo_weight": float(losses["demo_weight"]), "npg/kl": kl, "npg/alpha": step.get("alpha", 0.0),
             "npg/skipped": float(step["skipped"]), "npg/log_std_mean": self.policy.log_std.mean().item(),
-            "npg/advantage_std": advantage.std().item(), **{f"value/{k}": v for k, v in fit.items()},
+            "npg/advantage_std": advantage.std().item(), "npg/rl_signal": float(signal),
+            **{f"value/{k}": v for k, v in fit.items()},
         }
 
     # -- checkpoints -----------------------------------------------------------

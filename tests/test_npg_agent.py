@@ -1,0 +1,53 @@
+"""The NPG/DAPG agent's update when the sparse reward gives no signal."""
+
+import warnings
+
+import pytest
+import torch
+from shared_data import DOOR_DEMOS, needs_shared
+
+from dexrl.algorithms import PolicyGradientAgent
+from dexrl.collectors import EpisodeSampler
+from dexrl.config import PolicyGradientConfig
+from dexrl.demos import load_demos
+from dexrl.envs import make_env
+
+
+def no_reward_batch(agent, env):
+    """Door episodes with the sparse reward, which the cloned policy never earns."""
+    batch = EpisodeSampler(env, agent.actor, 2).sample()
+    assert batch["next", "reward"].abs().sum() == 0
+    return batch
+
+
+def demo_log_likelihood(agent) -> float:
+    with torch.no_grad():
+        dist = agent.actor.get_dist(agent.demos.clone())
+        return dist.log_prob(agent.demos["action"]).mean().item()
+
+
+@needs_shared
+@pytest.mark.parametrize("weighting", ["paper", "constant"])
+def test_no_reward_signal_never_steps_along_noise(weighting):
+    torch.manual_seed(0)
+    demos = load_demos(DOOR_DEMOS, "door")[:2]
+    cfg = PolicyGradientConfig(bc_epochs=1, weighting=weighting, lam0=0.1 if weighting == "paper" else 0.01)
+    env = make_env("door", num_envs=2, reward="sparse", seed=0, threads=1)
+    agent = PolicyGradientAgent(cfg, env, demos)
+    agent.pretrain()
+    batch = no_reward_batch(agent, env)
+    before = [p.detach().clone() for p in agent.policy.parameters()]
+    likelihood = demo_log_likelihood(agent)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        metrics = agent.update(batch)
+    assert metrics["npg/rl_signal"] == 0.0
+    moved = any(not torch.equal(a, b) for a, b in zip(before, agent.policy.parameters()))
+    if weighting == "paper":
+        # w = lam0 lam1^k max A = 0: no gradient at all, so no step (not a delta-sized step along noise)
+        assert metrics["npg/demo_weight"] == 0.0 and metrics["npg/skipped"] == 1.0 and not moved
+        assert any("NPG update skipped" in str(w.message) for w in caught)
+    else:
+        # the constant weight keeps the demo term: a natural step towards the demonstrations
+        assert metrics["npg/skipped"] == 0.0 and moved
+        assert demo_log_likelihood(agent) > likelihood
