@@ -1,8 +1,8 @@
-# dexrl: one run = task x algo x reward (+ demos), schema dexrl.experiment.config.ExperimentConfig
+# dexrl: one run = task x algo x reward (+ demos), schema dexrl.config.ExperimentConfig
 defaults:
   - experiment_schema
   - task: door
-  - algo: dapg
+  - algo: dapg_released  # the released code's DAPG: closest to the paper's N on door here (docs/results.md)
   - reward: shaped
   - demos: human
   - _self_

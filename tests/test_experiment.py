@@ -41,13 +41,16 @@ def test_every_config_composes_into_typed_objects(task, algo, reward):
     assert type(cfg.algo) in AGENTS  # a typed config that names its algorithm
 
 
-def test_defaults_are_the_papers():
+def test_defaults():
+    """The main job is DAPG as released on door with the shaped reward; algo=dapg is the paper's."""
     cfg = composed()
-    assert (cfg.task.name, cfg.algo.name) == ("door", "dapg")
+    assert (cfg.task.name, cfg.algo.name, cfg.reward.type) == ("door", "dapg_released", "shaped")
     assert cfg.trajectories_per_iter == 200 and cfg.eval.episodes == 100
-    a = cfg.algo
+    released = cfg.algo
+    assert (released.weighting, released.lam0, released.bc_loss, released.step_size) == ("constant", 0.01, "mse", 0.1)
+    a = composed("algo=dapg").algo
     assert (a.lam0, a.lam1, a.weighting, a.step_size, a.gamma, a.gae_lambda) == (0.1, 0.95, "paper", 0.05, 0.995, 0.97)
-    assert a.hidden_sizes == [32, 32] and a.min_log_std == -3.0
+    assert a.hidden_sizes == [32, 32] and a.min_log_std == -3.0 and a.bc_loss == "nll"
 
 
 def run_cli(*args, cwd=REPO, **kw):
