@@ -82,6 +82,8 @@ class Experiment:
             return  # nothing left to do: run() returns the saved summary
         self.run_dir.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(cfg.torch_threads)
+        # the value net's weight decay drives weights into denormals, which make CPU matmuls ~100x slower
+        torch.set_flush_denormal(True)
         torch.manual_seed(cfg.seed)
         self.demos = self._load_demos()
         task = cfg.task
