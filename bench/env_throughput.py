@@ -97,22 +97,92 @@ class NumpyPolicy:
 
 
 # -- timing -------------------------------------------------------------------
-def measure(chunk: Callable[[], int], seconds: float, repeats: int, warmup: float) -> list[float]:
-    """Env steps per second of repeated calls to chunk (which returns its env steps)."""
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _system_busy() -> tuple[float, float]:
+    """(busy, total) CPU seconds of the whole machine since boot (/proc/stat; steal counts as busy)."""
+    v = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    total = sum(v[:8])  # user nice system idle iowait irq softirq steal (guest is inside user)
+    return (total - v[3] - v[4]) / _TICK, total / _TICK
+
+
+def _own_cpu() -> float:
+    """CPU seconds of this process (all its threads) and its live child processes (vector-env workers)."""
+    import multiprocessing
+
+    pids = [os.getpid()] + [c.pid for c in multiprocessing.active_children()]
+    total = 0
+    for pid in pids:
+        try:
+            f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            total += int(f[11]) + int(f[12])  # utime, stime
+        except (OSError, IndexError, ValueError):
+            pass
+    return total / _TICK
+
+
+class Monitor:
+    """CPU used on the machine by other processes while a measurement runs, in cores."""
+
+    def __enter__(self):
+        self.busy0, _ = _system_busy()
+        self.own0, self.t0 = _own_cpu(), time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        busy, _ = _system_busy()
+        wall = time.perf_counter() - self.t0
+        self.foreign = max(0.0, (busy - self.busy0) - (_own_cpu() - self.own0)) / wall
+        self.own = (_own_cpu() - self.own0) / wall
+        return False
+
+
+def wait_quiet(threshold: float, max_wait: float) -> float:
+    """Wait (up to max_wait s) for a 2 s window in which other processes use < threshold cores."""
+    t0 = time.perf_counter()
+    while True:
+        with Monitor() as m:
+            time.sleep(2.0)
+        if m.foreign < threshold or time.perf_counter() - t0 > max_wait:
+            return m.foreign
+        time.sleep(3.0)
+
+
+def measure(chunk: Callable[[], int], seconds: float, repeats: int, warmup: float,
+            max_foreign: float = 0.1, retries: int = 4, max_wait: float = 300.0) -> tuple[list[float], list[float]]:
+    """Env steps per second of repeated calls to chunk (which returns its env steps).
+
+    A repeat during which other processes used more than max_foreign cores is
+    retried (up to retries times, each after waiting for a quiet machine); the
+    least disturbed attempt is kept. Returns the rates and their foreign loads.
+    """
     t0 = time.perf_counter()
     chunk()
     while time.perf_counter() - t0 < warmup:
         chunk()
-    rates = []
+    rates, loads = [], []
     for _ in range(repeats):
-        steps, t0 = 0, time.perf_counter()
-        while True:
-            steps += chunk()
-            elapsed = time.perf_counter() - t0
-            if elapsed >= seconds:
+        best = None
+        for attempt in range(retries + 1):
+            wait_quiet(max_foreign, max_wait)
+            steps = 0
+            with Monitor() as m:
+                t0 = time.perf_counter()
+                while True:
+                    steps += chunk()
+                    elapsed = time.perf_counter() - t0
+                    if elapsed >= seconds:
+                        break
+            if best is None or m.foreign < best[1]:
+                best = (steps / elapsed, m.foreign)
+            if m.foreign <= max_foreign:
                 break
-        rates.append(steps / elapsed)
-    return rates
+            print(f"    (repeat disturbed: other processes used {m.foreign:.2f} cores"
+                  f"{'; retrying' if attempt < retries else ''})", flush=True)
+        rates.append(best[0])
+        loads.append(best[1])
+    return rates, loads
 
 
 # -- (a) limit and (a') bare Batch --------------------------------------------
@@ -154,7 +224,7 @@ class Replay:
         self.action_stats = (float(a.mean()), float(a.std()), float(np.abs(a).mean()))
 
 
-def rollout_chunk(replay: Replay, nthread: int):
+def rollout_chunk(replay: Replay, nthread: int, chunk_size=None):
     import mujoco
     from mujoco import rollout
 
@@ -167,7 +237,7 @@ def rollout_chunk(replay: Replay, nthread: int):
 
     def chunk() -> int:
         runner.rollout(replay.models, datas, replay.init, replay.ctrl, initial_warmstart=replay.warm,
-                       state=state, sensordata=sensor)
+                       state=state, sensordata=sensor, chunk_size=chunk_size)
         return nbatch * nstep // FRAME_SKIP
 
     chunk()
@@ -312,12 +382,12 @@ def machine() -> dict:
 
 
 def table(rows: list[dict], limit: float) -> str:
-    out = ["| | configuration | envs | steps/s (median) | repeats | / limit |",
-           "|---|---|---:|---:|---|---:|"]
+    out = ["| | configuration | envs | steps/s (median) | repeats | other load (cores) | / limit |",
+           "|---|---|---:|---:|---|---:|---:|"]
     for r in rows:
         reps = ", ".join(f"{x:,.0f}" for x in r["rates"])
         out.append(f"| {r['id']} | {r['name']} | {r['num_envs']} | {r['median']:,.0f} | {reps} | "
-                   f"{r['median'] / limit:.2f} |")
+                   f"{max(r['foreign_cores']):.2f} | {r['median'] / limit:.2f} |")
     return "\n".join(out)
 
 
@@ -363,13 +433,57 @@ def write_markdown(path: Path, section: str) -> None:
     path.write_text(f"# Benchmarks\n\n{block}\n")
 
 
+class _Timer:
+    """Wraps a callable and accumulates its wall time."""
+
+    def __init__(self, fn):
+        self.fn, self.seconds, self.calls = fn, 0.0, 0
+
+    def __call__(self, *a, **k):
+        t0 = time.perf_counter()
+        try:
+            return self.fn(*a, **k)
+        finally:
+            self.seconds += time.perf_counter() - t0
+            self.calls += 1
+
+
 def profile_dexrl(task: str, num_envs: int, net: nn.Module, seconds: float, seed: int) -> str:
-    """cProfile of (b): where the time goes around MuJoCo's step."""
+    """Where (b)'s time goes: a wall-time breakdown, then cProfile.
+
+    The breakdown wraps, on this process's objects only, Batch.step (MuJoCo),
+    AdroitEnv._step and _reset (dexrl's Python around it) and the policy; the
+    rest of the wall time is torchrl's (Collector, step_and_maybe_reset,
+    step_mdp, the batch buffer).
+    """
     from dexrl.envs import make_env
 
     env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed)
-    chunk, close = collector_chunk(env, td_policy(net), num_envs * HORIZON)
+    policy = td_policy(net)
+    chunk, close = collector_chunk(env, policy, num_envs * HORIZON)
     chunk()
+    mj = _Timer(env.batch.step)
+    env.batch.step = mj  # instance attribute: Batch.step for this env only
+    step, reset = _Timer(env._step), _Timer(env._reset)
+    env._step, env._reset = step, reset
+    pol = _Timer(policy.module.forward)
+    policy.module.forward = pol
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        steps += chunk()
+    wall = time.perf_counter() - t0
+    n = steps // num_envs
+    us = lambda x: 1e6 * x / n  # noqa: E731
+    lines = [f"(b) N={num_envs}, wall-time breakdown per batched env step ({n} steps, {steps / wall:,.0f} env steps/s):",
+             f"  total                             {us(wall):8.1f} us",
+             f"  Batch.step (MuJoCo, {env.batch.nthread} threads)     {us(mj.seconds):8.1f} us  "
+             f"({mj.seconds / wall:.1%})",
+             f"  AdroitEnv._step minus Batch.step  {us(step.seconds - mj.seconds):8.1f} us  "
+             f"({(step.seconds - mj.seconds) / wall:.1%})",
+             f"  AdroitEnv._reset ({reset.calls} calls)        {us(reset.seconds):8.1f} us  ({reset.seconds / wall:.1%})",
+             f"  policy forward                    {us(pol.seconds):8.1f} us  ({pol.seconds / wall:.1%})",
+             f"  rest (torchrl Collector / EnvBase) {us(wall - step.seconds - reset.seconds - pol.seconds):7.1f} us  "
+             f"({(wall - step.seconds - reset.seconds - pol.seconds) / wall:.1%})"]
     prof = cProfile.Profile()
     steps, t0 = 0, time.perf_counter()
     prof.enable()
@@ -379,8 +493,9 @@ def profile_dexrl(task: str, num_envs: int, net: nn.Module, seconds: float, seed
     elapsed = time.perf_counter() - t0
     close()
     s = io.StringIO()
-    st = pstats.Stats(prof, stream=s)
+    s.write("\n".join(lines) + "\n\n")
     s.write(f"(b) N={num_envs} under cProfile: {steps / elapsed:,.0f} steps/s, {steps} steps in {elapsed:.1f} s\n")
+    st = pstats.Stats(prof, stream=s)
     st.sort_stats("tottime").print_stats(25)
     st.sort_stats("cumulative").print_stats(40)
     return s.getvalue()
@@ -394,11 +509,17 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--warmup", type=float, default=2.0, help="seconds of warm-up per configuration")
     p.add_argument("--num-envs", type=int, nargs="+", default=[1, 8, 32, 64], help="(b) dexrl num_envs")
-    p.add_argument("--limit-nbatch", type=int, nargs="+", default=[64, 128], help="(a) Rollout nbatch")
+    p.add_argument("--limit-nbatch", type=int, nargs="*", default=[64, 128], help="(a) Rollout nbatch")
+    p.add_argument("--rollout-chunk", type=int, help="Rollout chunk_size (default: mujoco's, nbatch/(10 nthread))")
     p.add_argument("--batch-nbatch", type=int, nargs="*", default=[64], help="(a') bare Batch.step nbatch")
     p.add_argument("--async-per-worker", type=int, nargs="*", default=[1, 8, 16],
                    help="(e) envs per worker; workers = os.cpu_count()")
     p.add_argument("--skip", nargs="*", default=[], choices=["a", "a'", "b", "c", "d", "e"])
+    p.add_argument("--max-foreign", type=float, default=0.1,
+                   help="retry a repeat if other processes used more cores than this meanwhile")
+    p.add_argument("--retries", type=int, default=4)
+    p.add_argument("--max-wait", type=float, default=300.0,
+                   help="seconds to wait for a quiet machine before each repeat")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="a .md file (section between markers, rest kept) or a .json file")
     p.add_argument("--profile", type=int, metavar="N", help="also cProfile (b) at num_envs N and print it")
@@ -421,13 +542,16 @@ def main(argv=None) -> int:
     rows: list[dict] = []
     notes: list[str] = []
 
-    def record(ident, name, n, rates):
-        row = {"id": ident, "name": name, "num_envs": n, "rates": rates, "median": statistics.median(rates)}
+    def record(ident, name, n, result):
+        rates, loads = result
+        row = {"id": ident, "name": name, "num_envs": n, "rates": rates, "foreign_cores": loads,
+               "median": statistics.median(rates)}
         rows.append(row)
         print(f"  {ident:3s} {name:58s} {n:4d}  {row['median']:10,.0f} steps/s  "
-              f"[{', '.join(f'{x:,.0f}' for x in rates)}]", flush=True)
+              f"[{', '.join(f'{x:,.0f}' for x in rates)}]  other load {max(loads):.2f} cores", flush=True)
 
-    run = lambda chunk: measure(chunk, args.seconds, args.repeats, args.warmup)  # noqa: E731
+    run = lambda chunk: measure(chunk, args.seconds, args.repeats, args.warmup,  # noqa: E731
+                                args.max_foreign, args.retries, args.max_wait)
 
     print(f"{info['cpu']}, {cores} cores, load {info['loadavg_start']}", flush=True)
     for nb in sorted(set(args.limit_nbatch) | set(args.batch_nbatch)):
@@ -436,9 +560,10 @@ def main(argv=None) -> int:
         notes.append(f"policy actions (nbatch {nb}, {HORIZON} steps): mean {mean:+.3f}, std {std:.3f}, "
                      f"mean |a| {mag:.3f}")
         if "a" not in args.skip and nb in args.limit_nbatch:
-            chunk, close, err = rollout_chunk(replay, cores)
+            chunk, close, err = rollout_chunk(replay, cores, args.rollout_chunk)
             notes.append(f"(a) nbatch {nb}: replay reproduces dexrl's final qpos to {err:.1e}")
-            record("a", f"mujoco.rollout.Rollout(nthread={cores}), open-loop replay", nb, run(chunk))
+            chunking = "" if args.rollout_chunk is None else f", chunk_size={args.rollout_chunk}"
+            record("a", f"mujoco.rollout.Rollout(nthread={cores}{chunking}), open-loop replay", nb, run(chunk))
             close()
         if "a'" not in args.skip and nb in args.batch_nbatch:
             chunk, err = batch_chunk(replay)
@@ -475,8 +600,10 @@ def main(argv=None) -> int:
             close()
 
     info["loadavg_end"] = os.getloadavg()
+    order = ["a", "a'", "b", "c", "d", "e"]
+    rows.sort(key=lambda r: order.index(r["id"]))
     limits = [r["median"] for r in rows if r["id"] == "a"]
-    limit = max(limits) if limits else max(r["median"] for r in rows)
+    limit = max(limits) if limits else max([r["median"] for r in rows], default=1.0)
     rs = ratios(rows)
     md = table(rows, limit)
     print()
@@ -512,13 +639,16 @@ def main(argv=None) -> int:
                 "",
                 f"Env steps per second, median of {args.repeats} x {args.seconds:g} s after "
                 f"{args.warmup:g} s warm-up; one env step = {FRAME_SKIP} mj_steps; "
-                "`/ limit` is relative to the best (a).",
+                "`other load` is the most CPU (in cores) that other processes on the machine used "
+                "during a kept repeat (a disturbed repeat is retried); `/ limit` is relative to the best (a).",
                 "",
                 md,
                 "",
                 ratio_text(rs),
                 "",
                 *[f"- {n}" for n in notes],
+                *([] if prof_text is None else
+                  ["", "```", prof_text.split("\n\n", 1)[0], "```"]),
             ])
             write_markdown(out, section)
         print(f"wrote {out}")
