@@ -10,7 +10,7 @@ import pytest
 
 from dexrl.demos.hand_dapg import load_hand_dapg_demos
 from dexrl.policies.mjrl import load_mjrl_policy
-from shared_data import DOOR_DEMOS, needs_shared
+from shared_data import DOOR_DEMOS, HAND_DAPG, needs_shared
 
 
 # From SOURCE.md.
@@ -38,17 +38,23 @@ def test_door_demos():
     assert 230 < min(returns) < 231 and 1496 < max(returns) < 1497
 
 
-def test_missing_demo_file(tmp_path):
-    with pytest.raises(FileNotFoundError, match="missing_demos.pickle"):
-        load_hand_dapg_demos(tmp_path / "missing_demos.pickle")
+# each restricted-unpickler loader with a real file of its kind
+LOADERS = [(load_hand_dapg_demos, DOOR_DEMOS), (load_mjrl_policy, HAND_DAPG / "policies" / "door-v0.pickle")]
+
+
+@pytest.mark.parametrize("loader,_", LOADERS)
+def test_missing_file(tmp_path, loader, _):
+    with pytest.raises(FileNotFoundError, match="missing.pickle"):
+        loader(tmp_path / "missing.pickle")
 
 
 @needs_shared
-def test_truncated_demo_file(tmp_path):
+@pytest.mark.parametrize("loader,real", LOADERS)
+def test_truncated_file(tmp_path, loader, real):
     bad = tmp_path / "door-truncated.pickle"
-    bad.write_bytes(DOOR_DEMOS.read_bytes()[:1000])
+    bad.write_bytes(real.read_bytes()[:1000])
     with pytest.raises(ValueError, match=r"door-truncated\.pickle.*truncated"):
-        load_hand_dapg_demos(bad)
+        loader(bad)
 
 
 def test_empty_demo_file(tmp_path):

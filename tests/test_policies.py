@@ -124,19 +124,6 @@ def test_door_in_shift_is_demo_mean():
     assert np.allclose(net.in_shift.numpy(), obs.mean(axis=0), rtol=1e-6, atol=1e-6)
 
 
-def test_missing_policy_file(tmp_path):
-    with pytest.raises(FileNotFoundError, match="nope.pickle"):
-        load_mjrl_policy(tmp_path / "nope.pickle")
-
-
-@needs_shared
-def test_truncated_policy_file(tmp_path):
-    bad = tmp_path / "door-truncated.pickle"
-    bad.write_bytes(policy_path("door").read_bytes()[:1000])
-    with pytest.raises(ValueError, match=r"door-truncated\.pickle.*truncated"):
-        load_mjrl_policy(bad)
-
-
 def test_not_an_mjrl_policy(tmp_path):
     bad = tmp_path / "list.pickle"
     bad.write_bytes(pickle.dumps([1, 2, 3], protocol=3))
