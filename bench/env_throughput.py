@@ -19,9 +19,14 @@ init, tanh on the output so actions lie in [-1, 1]):
                  vector env; k > 1: each worker's env is a SyncVectorEnv of k),
                  numpy policy over the whole batch in the main process
 
-Each configuration is built, warmed up, then timed ``--repeats`` times for
-``--seconds`` each; the table reports the median (construction excluded).
-Torch runs on one thread so that MuJoCo's threads get the cores.
+Every configuration is built and warmed up first (construction excluded),
+then timed for ``--seconds`` once per round in ``--repeats`` interleaved
+rounds (order rotated each round), so that the machine's drift in speed falls
+on all configurations alike; the table reports the median over rounds, and the
+ratios are also given as medians of per-round ratios. Each measurement waits
+for a quiet machine and is retried if other processes used CPU meanwhile; a
+single-thread speed probe before each one records the drift. Torch runs on one
+thread so that MuJoCo's threads get the cores.
 
     .venv/bin/python bench/env_throughput.py --task door --out docs/benchmarks.md
 """
@@ -149,40 +154,66 @@ def wait_quiet(threshold: float, max_wait: float) -> float:
         time.sleep(3.0)
 
 
-def measure(chunk: Callable[[], int], seconds: float, repeats: int, warmup: float,
-            max_foreign: float = 0.1, retries: int = 4, max_wait: float = 300.0) -> tuple[list[float], list[float]]:
-    """Env steps per second of repeated calls to chunk (which returns its env steps).
-
-    A repeat during which other processes used more than max_foreign cores is
-    retried (up to retries times, each after waiting for a quiet machine); the
-    least disturbed attempt is kept. Returns the rates and their foreign loads.
-    """
+def warm(chunk: Callable[[], int], seconds: float) -> None:
     t0 = time.perf_counter()
     chunk()
-    while time.perf_counter() - t0 < warmup:
+    while time.perf_counter() - t0 < seconds:
         chunk()
-    rates, loads = [], []
-    for _ in range(repeats):
-        best = None
-        for attempt in range(retries + 1):
-            wait_quiet(max_foreign, max_wait)
-            steps = 0
-            with Monitor() as m:
-                t0 = time.perf_counter()
-                while True:
-                    steps += chunk()
-                    elapsed = time.perf_counter() - t0
-                    if elapsed >= seconds:
-                        break
-            if best is None or m.foreign < best[1]:
-                best = (steps / elapsed, m.foreign)
-            if m.foreign <= max_foreign:
-                break
-            print(f"    (repeat disturbed: other processes used {m.foreign:.2f} cores"
-                  f"{'; retrying' if attempt < retries else ''})", flush=True)
-        rates.append(best[0])
-        loads.append(best[1])
-    return rates, loads
+
+
+def measure_once(chunk: Callable[[], int], seconds: float, warmup: float, max_foreign: float = 0.1,
+                 retries: int = 4, max_wait: float = 300.0) -> tuple[float, float]:
+    """Env steps per second of repeated calls to chunk (which returns its env steps), for seconds.
+
+    An attempt during which other processes used more than max_foreign cores is
+    retried (up to retries times, each after waiting for a quiet machine); the
+    least disturbed attempt is kept. Returns (rate, foreign load in cores).
+    """
+    best = None
+    for attempt in range(retries + 1):
+        wait_quiet(max_foreign, max_wait)
+        warm(chunk, warmup)
+        steps = 0
+        with Monitor() as m:
+            t0 = time.perf_counter()
+            while True:
+                steps += chunk()
+                elapsed = time.perf_counter() - t0
+                if elapsed >= seconds:
+                    break
+        if best is None or m.foreign < best[1]:
+            best = (steps / elapsed, m.foreign)
+        if m.foreign <= max_foreign:
+            break
+        print(f"    (disturbed: other processes used {m.foreign:.2f} cores"
+              f"{'; retrying' if attempt < retries else ''})", flush=True)
+    return best
+
+
+class SpeedProbe:
+    """Fixed single-thread work (mj_step on the task's model, zero control): the machine's speed now.
+
+    The VM's speed drifts (host contention invisible from inside: no steal
+    time, no foreign load), so each measurement is paired with a probe.
+    """
+
+    def __init__(self, task: str, seconds: float = 0.3):
+        import mujoco
+
+        from dexrl.envs.model import load_model
+
+        self.mujoco, self.model, self.seconds = mujoco, load_model(task), seconds
+        self.data = mujoco.MjData(self.model)
+
+    def __call__(self) -> float:
+        mj, m, d = self.mujoco, self.model, self.data
+        steps, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < self.seconds:
+            mj.mj_resetData(m, d)
+            for _ in range(100):
+                mj.mj_step(m, d)
+            steps += 100
+        return steps / (time.perf_counter() - t0)
 
 
 # -- (a) limit and (a') bare Batch --------------------------------------------
@@ -382,41 +413,62 @@ def machine() -> dict:
 
 
 def table(rows: list[dict], limit: float) -> str:
-    out = ["| | configuration | envs | steps/s (median) | repeats | other load (cores) | / limit |",
-           "|---|---|---:|---:|---|---:|---:|"]
+    out = ["| | configuration | envs | steps/s (median) | rounds | other load (cores) | probe (k mj_steps/s) "
+           "| / limit |",
+           "|---|---|---:|---:|---|---:|---|---:|"]
     for r in rows:
         reps = ", ".join(f"{x:,.0f}" for x in r["rates"])
+        probe = ", ".join(f"{x / 1e3:.1f}" for x in r["probe"])
         out.append(f"| {r['id']} | {r['name']} | {r['num_envs']} | {r['median']:,.0f} | {reps} | "
-                   f"{max(r['foreign_cores']):.2f} | {r['median'] / limit:.2f} |")
+                   f"{max(r['foreign_cores']):.2f} | {probe} | {r['median'] / limit:.2f} |")
     return "\n".join(out)
 
 
 def ratios(rows: list[dict]) -> dict:
+    """(b) best / (a) best, (b) / (a) at the same N, (b) best / (e) best.
+
+    Each as the ratio of medians and as the median of the per-round ratios
+    (the configurations of one round ran minutes apart, so that one pairs them
+    under the same machine speed).
+    """
     pick = lambda ident: [r for r in rows if r["id"] == ident]  # noqa: E731
     best = lambda rs: max(rs, key=lambda r: r["median"]) if rs else None  # noqa: E731
+
+    def pair(x, y, **meta):
+        rounds = [p / q for p, q in zip(x["rates"], y["rates"])]
+        return {"value": x["median"] / y["median"], "rounds": rounds,
+                "median_of_rounds": statistics.median(rounds), **meta}
+
     a, b, e = best(pick("a")), best(pick("b")), best(pick("e"))
     out = {}
     if a and b:
-        out["b_best/a_best"] = {"value": b["median"] / a["median"], "b": b["num_envs"], "a": a["num_envs"]}
+        out["b_best/a_best"] = pair(b, a, b=b["num_envs"], a=a["num_envs"])
         same = [r for r in pick("a") if r["num_envs"] == b["num_envs"]]
         if same:
-            out["b_best/a_same_n"] = {"value": b["median"] / same[0]["median"], "n": b["num_envs"]}
+            out["b_best/a_same_n"] = pair(b, same[0], n=b["num_envs"])
+        b64, a64 = [r for r in pick("b") if r["num_envs"] == 64], [r for r in pick("a") if r["num_envs"] == 64]
+        if b64 and a64 and b["num_envs"] != 64:
+            out["b64/a64"] = pair(b64[0], a64[0], n=64)
     if b and e:
-        out["b_best/e_best"] = {"value": b["median"] / e["median"], "b": b["num_envs"], "e": e["num_envs"]}
+        out["b_best/e_best"] = pair(b, e, b=b["num_envs"], e=e["num_envs"])
     return out
 
 
 def ratio_text(rs: dict) -> str:
+    fmt = lambda r: (f"**{r['value']:.2f}** (median of the per-round ratios {r['median_of_rounds']:.2f}; "  # noqa: E731
+                     f"rounds {', '.join(f'{x:.2f}' for x in r['rounds'])})")
     lines = []
     if "b_best/a_best" in rs:
         r = rs["b_best/a_best"]
-        lines.append(f"- (b) best (N={r['b']}) / (a) best (nbatch={r['a']}): **{r['value']:.2f}** (target >= 0.90)")
+        lines.append(f"- (b) best (N={r['b']}) / (a) best (nbatch={r['a']}): {fmt(r)}; target >= 0.90")
     if "b_best/a_same_n" in rs:
         r = rs["b_best/a_same_n"]
-        lines.append(f"- (b) / (a) at the same N={r['n']}: {r['value']:.2f}")
+        lines.append(f"- (b) / (a) at the same N={r['n']}: {fmt(r)}")
+    if "b64/a64" in rs:
+        lines.append(f"- (b) / (a) at N=64: {fmt(rs['b64/a64'])}")
     if "b_best/e_best" in rs:
         r = rs["b_best/e_best"]
-        lines.append(f"- (b) best (N={r['b']}) / (e) best ({r['e']} envs): **{r['value']:.2f}** (target > 1)")
+        lines.append(f"- (b) best (N={r['b']}) / (e) best ({r['e']} envs): {fmt(r)}; target > 1")
     return "\n".join(lines)
 
 
@@ -429,6 +481,8 @@ def write_markdown(path: Path, section: str) -> None:
             tail = rest.split(END, 1)[1]
             path.write_text(head + block + tail)
             return
+        path.write_text(text.rstrip("\n") + f"\n\n{block}\n")  # no markers yet: append, keep the rest
+        return
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(f"# Benchmarks\n\n{block}\n")
 
@@ -501,6 +555,50 @@ def profile_dexrl(task: str, num_envs: int, net: nn.Module, seconds: float, seed
     return s.getvalue()
 
 
+def markdown_section(args, info: dict, rows: list[dict], rs: dict, notes: list[str], prof_text) -> str:
+    """The docs/benchmarks.md section: machine, command, table, ratios, notes, profile breakdown."""
+    limits = [r["median"] for r in rows if r["id"] == "a"]
+    md = table(rows, max(limits) if limits else max([r["median"] for r in rows], default=1.0))
+    v = info["versions"]
+    return "\n".join([
+        f"## Env throughput: {args.task} (`bench/env_throughput.py`)",
+        "",
+        f"Machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; "
+        + ", ".join(f"{k} {x}" for k, x in v.items()) + ".",
+        f"Load average at start {tuple(round(x, 2) for x in info['loadavg_start'])}, "
+        f"at end {tuple(round(x, 2) for x in info['loadavg_end'])}.",
+        "",
+        f"Command: `{info['command']}`",
+        "",
+        f"Env steps per second, median of {args.repeats} interleaved rounds of {args.seconds:g} s "
+        f"per configuration (each built and warmed up {args.warmup:g} s beforehand, and warmed up "
+        f"{min(args.warmup, 1.0):g} s again before each measurement); one env step = {FRAME_SKIP} mj_steps. "
+        "`other load`: the most CPU (in cores) other processes on the machine used during a kept "
+        "measurement (a disturbed one is retried). `probe`: a single-thread mj_step speed probe run "
+        "just before each measurement (the machine's speed drifts). `/ limit`: relative to the best (a).",
+        "",
+        md,
+        "",
+        ratio_text(rs),
+        "",
+        *[f"- {n}" for n in notes],
+        *([] if prof_text is None else
+          ["", "```", prof_text.split("\n\n", 1)[0], "```"]),
+    ])
+
+
+def write_outputs(args, info: dict, rows: list[dict], rs: dict, notes: list[str], prof_text) -> None:
+    """Each --out file: .json gets the raw results, .md the section between the markers."""
+    for out in map(Path, args.out):
+        if out.suffix == ".json":
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps({"machine": info, "rows": rows, "ratios": rs, "notes": notes,
+                                       "profile": prof_text}, indent=2))
+        else:
+            write_markdown(out, markdown_section(args, info, rows, rs, notes, prof_text))
+        print(f"wrote {out}")
+
+
 # -- main -----------------------------------------------------------------------
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -521,9 +619,18 @@ def main(argv=None) -> int:
     p.add_argument("--max-wait", type=float, default=300.0,
                    help="seconds to wait for a quiet machine before each repeat")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", help="a .md file (section between markers, rest kept) or a .json file")
+    p.add_argument("--out", nargs="+", default=[],
+                   help=".md file(s) (the section between markers is replaced, the rest kept) and/or .json file(s)")
     p.add_argument("--profile", type=int, metavar="N", help="also cProfile (b) at num_envs N and print it")
+    p.add_argument("--from-json", type=Path, metavar="JSON",
+                   help="measure nothing: write --out from the results a run saved as JSON")
     args = p.parse_args(argv)
+    if args.from_json:
+        saved = json.loads(args.from_json.read_text())
+        run_args = p.parse_args(saved["machine"]["command"].split()[2:])  # the settings of that run
+        run_args.out = args.out
+        write_outputs(run_args, saved["machine"], saved["rows"], saved["ratios"], saved["notes"], saved["profile"])
+        return 0
 
     warnings.filterwarnings("ignore", message=".*reproducibility.*")
     torch.set_num_threads(1)
@@ -541,63 +648,84 @@ def main(argv=None) -> int:
     info["command"] = " ".join([".venv/bin/python", "bench/env_throughput.py"] + (argv or sys.argv[1:]))
     rows: list[dict] = []
     notes: list[str] = []
+    cases: list[dict] = []  # id, name, num_envs, chunk, close
+    probe_speed = SpeedProbe(args.task)
 
-    def record(ident, name, n, result):
-        rates, loads = result
-        row = {"id": ident, "name": name, "num_envs": n, "rates": rates, "foreign_cores": loads,
-               "median": statistics.median(rates)}
-        rows.append(row)
-        print(f"  {ident:3s} {name:58s} {n:4d}  {row['median']:10,.0f} steps/s  "
-              f"[{', '.join(f'{x:,.0f}' for x in rates)}]  other load {max(loads):.2f} cores", flush=True)
-
-    run = lambda chunk: measure(chunk, args.seconds, args.repeats, args.warmup,  # noqa: E731
-                                args.max_foreign, args.retries, args.max_wait)
+    def add(ident, name, n, chunk, close=None):
+        t0 = time.perf_counter()
+        warm(chunk, args.warmup)
+        cases.append({"id": ident, "name": name, "num_envs": n, "chunk": chunk, "close": close})
+        print(f"  built {ident:3s} {name} ({n} envs), warm-up {time.perf_counter() - t0:.1f} s", flush=True)
 
     print(f"{info['cpu']}, {cores} cores, load {info['loadavg_start']}", flush=True)
+    replays = []
     for nb in sorted(set(args.limit_nbatch) | set(args.batch_nbatch)):
         replay = Replay(args.task, nb, net, args.seed)
+        replays.append(replay)
         mean, std, mag = replay.action_stats
         notes.append(f"policy actions (nbatch {nb}, {HORIZON} steps): mean {mean:+.3f}, std {std:.3f}, "
                      f"mean |a| {mag:.3f}")
         if "a" not in args.skip and nb in args.limit_nbatch:
             chunk, close, err = rollout_chunk(replay, cores, args.rollout_chunk)
-            notes.append(f"(a) nbatch {nb}: replay reproduces dexrl's final qpos to {err:.1e}")
+            notes.append(f"(a) nbatch {nb}: the Rollout replay reproduces dexrl's final qpos to {err:.1e}")
             chunking = "" if args.rollout_chunk is None else f", chunk_size={args.rollout_chunk}"
-            record("a", f"mujoco.rollout.Rollout(nthread={cores}{chunking}), open-loop replay", nb, run(chunk))
-            close()
+            add("a", f"mujoco.rollout.Rollout(nthread={cores}{chunking}), open-loop replay", nb, chunk, close)
         if "a'" not in args.skip and nb in args.batch_nbatch:
             chunk, err = batch_chunk(replay)
-            notes.append(f"(a') nbatch {nb}: Batch.step replay reproduces dexrl's final qpos to {err:.1e}")
-            record("a'", "dexrl's mujoco.batch.Batch, Python loop of step(nstep=5)", nb, run(chunk))
-        del replay
+            notes.append(f"(a') nbatch {nb}: the Batch.step replay reproduces dexrl's final qpos to {err:.1e}")
+            add("a'", "dexrl's mujoco.batch.Batch, Python loop of step(nstep=5)", nb, chunk)
 
     if "b" not in args.skip:
         for n in args.num_envs:
             env = make_env(args.task, num_envs=n, reward="shaped", seed=args.seed)
             chunk, close = collector_chunk(env, td_policy(net), n * HORIZON)
-            record("b", f"dexrl make_env + Collector (frames_per_batch {n}x{HORIZON})", n, run(chunk))
-            close()
+            add("b", f"dexrl make_env + Collector (frames_per_batch {n}x{HORIZON})", n, chunk, close)
 
     if "c" not in args.skip:
         chunk, close = gym_loop_chunk(gym_id, np_policy, args.seed)
-        record("c", f"gymnasium.make('{gym_id}'), Python loop, numpy policy", 1, run(chunk))
-        close()
+        add("c", f"gymnasium.make('{gym_id}'), Python loop, numpy policy", 1, chunk, close)
 
     if "d" not in args.skip:
         from torchrl.envs import GymEnv
 
         gym_make(gym_id)  # registers the ids
-        env = GymEnv(gym_id)
-        chunk, close = collector_chunk(env, td_policy(net, cast=True), HORIZON)
-        record("d", f"torchrl GymEnv('{gym_id}') + Collector (frames_per_batch {HORIZON})", 1, run(chunk))
-        close()
+        chunk, close = collector_chunk(GymEnv(gym_id), td_policy(net, cast=True), HORIZON)
+        add("d", f"torchrl GymEnv('{gym_id}') + Collector (frames_per_batch {HORIZON})", 1, chunk, close)
 
     if "e" not in args.skip:
         for k in args.async_per_worker:
             chunk, close = async_chunk(gym_id, cores, k, np_policy, args.seed)
             what = "1 env each" if k == 1 else f"SyncVectorEnv of {k} each"
-            record("e", f"AsyncVectorEnv, {cores} worker processes x {what}, numpy policy", cores * k, run(chunk))
-            close()
+            add("e", f"AsyncVectorEnv, {cores} worker processes x {what}, numpy policy", cores * k, chunk, close)
+
+    # interleaved rounds: every configuration once per round, the order rotated
+    # each round, so that the machine's drift falls on all of them alike
+    for case in cases:
+        case.update(rates=[], foreign_cores=[], probe=[])
+    for rnd in range(args.repeats):
+        print(f"round {rnd + 1}/{args.repeats}", flush=True)
+        shift = rnd % max(len(cases), 1)
+        for case in cases[shift:] + cases[:shift]:
+            speed = probe_speed()
+            rate, foreign = measure_once(case["chunk"], args.seconds, min(args.warmup, 1.0),
+                                         args.max_foreign, args.retries, args.max_wait)
+            case["rates"].append(rate)
+            case["foreign_cores"].append(foreign)
+            case["probe"].append(speed)
+            case.setdefault("round_rates", {})[rnd] = rate
+            print(f"  {case['id']:3s} {case['name']:62s} {case['num_envs']:4d}  {rate:10,.0f} steps/s  "
+                  f"other load {foreign:.2f}  probe {speed:,.0f} mj_steps/s", flush=True)
+    for case in cases:
+        if case["close"] is not None:
+            case["close"]()
+        rows.append({k: case[k] for k in ("id", "name", "num_envs", "rates", "foreign_cores", "probe")}
+                    | {"median": statistics.median(case["rates"])})
+    del replays
+    probes = [x for r in rows for x in r["probe"]]
+    if probes:
+        notes.append(f"single-thread speed probe (mj_step, door model) before each measurement: "
+                     f"{min(probes):,.0f} to {max(probes):,.0f} mj_steps/s (max/min {max(probes) / min(probes):.2f}), "
+                     f"median {statistics.median(probes):,.0f}")
 
     info["loadavg_end"] = os.getloadavg()
     order = ["a", "a'", "b", "c", "d", "e"]
@@ -619,39 +747,7 @@ def main(argv=None) -> int:
         prof_text = profile_dexrl(args.task, args.profile, net, args.seconds, args.seed)
         print(prof_text)
 
-    if args.out:
-        out = Path(args.out)
-        if out.suffix == ".json":
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps({"machine": info, "rows": rows, "ratios": rs, "notes": notes,
-                                       "profile": prof_text}, indent=2))
-        else:
-            v = info["versions"]
-            section = "\n".join([
-                f"## Env throughput: {args.task} (`bench/env_throughput.py`)",
-                "",
-                f"Machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; "
-                + ", ".join(f"{k} {x}" for k, x in v.items()) + ".",
-                f"Load average at start {tuple(round(x, 2) for x in info['loadavg_start'])}, "
-                f"at end {tuple(round(x, 2) for x in info['loadavg_end'])}.",
-                "",
-                f"Command: `{info['command']}`",
-                "",
-                f"Env steps per second, median of {args.repeats} x {args.seconds:g} s after "
-                f"{args.warmup:g} s warm-up; one env step = {FRAME_SKIP} mj_steps; "
-                "`other load` is the most CPU (in cores) that other processes on the machine used "
-                "during a kept repeat (a disturbed repeat is retried); `/ limit` is relative to the best (a).",
-                "",
-                md,
-                "",
-                ratio_text(rs),
-                "",
-                *[f"- {n}" for n in notes],
-                *([] if prof_text is None else
-                  ["", "```", prof_text.split("\n\n", 1)[0], "```"]),
-            ])
-            write_markdown(out, section)
-        print(f"wrote {out}")
+    write_outputs(args, info, rows, rs, notes, prof_text)
     return 0
 
 
