@@ -56,7 +56,7 @@ def main() -> None:
             start = time.perf_counter()
             batch = ex.sampler.sample()
             sampled = time.perf_counter()
-            ex.agent.update(batch)
+            ex.update(batch)
             total = time.perf_counter() - start
             actions = batch["action"].transpose(0, 1).double().numpy()
             sim = pure_simulation_seconds(ex.env, actions)
@@ -65,7 +65,8 @@ def main() -> None:
                   f" pure simulation {sim:.2f} s, ratio {total / sim:.3f}", flush=True)
     med = [statistics.median(c) for c in zip(*rows)]
     ratios = [r[0] / r[3] for r in rows]
-    print(f"\nmedian over {len(rows)} iterations ({torch.get_num_threads()} torch thread(s)):")
+    print(f"\nmedian over {len(rows)} iterations (torch threads: {torch.get_num_threads()} sampling, "
+          f"{ex.update_threads} update):")
     print(f"| whole iteration (s) | sampling (s) | update + value fit (s) | pure simulation (s) | ratio |")
     print(f"|---|---|---|---|---|")
     print(f"| {med[0]:.2f} | {med[1]:.2f} | {med[2]:.2f} | {med[3]:.2f} | {statistics.median(ratios):.3f} |")

@@ -176,7 +176,7 @@ class ExperimentConfig:
     iterations: int = 100
     trajectories_per_iter: int = 200
     num_envs: int = 0  # simulations in the sampling env; 0: trajectories_per_iter (one round)
-    threads: int = 0  # MuJoCo threads; 0: all cores
+    threads: int = 0  # the run's cores: MuJoCo threads while sampling, torch threads while updating; 0: all
     torch_threads: int = 1
     checkpoint_every: int = 5
     resume: bool = False

@@ -15,6 +15,7 @@ ended at the requested iteration: a re-run sweep skips finished runs.
 """
 
 import json
+import os
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -82,6 +83,7 @@ class Experiment:
             return  # nothing left to do: run() returns the saved summary
         self.run_dir.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(cfg.torch_threads)
+        self.update_threads = cfg.threads or os.cpu_count() or 1
         # the value net's weight decay drives weights into denormals, which make CPU matmuls ~100x slower
         torch.set_flush_denormal(True)
         torch.manual_seed(cfg.seed)
@@ -169,6 +171,14 @@ class Experiment:
     def _due(self, every: int) -> bool:
         return self.iteration == self.cfg.iterations or (every > 0 and self.iteration % every == 0)
 
+    def update(self, batch) -> dict:
+        """The agent's update, on all the run's cores: MuJoCo is idle meanwhile."""
+        torch.set_num_threads(self.update_threads)
+        try:
+            return self.agent.update(batch)
+        finally:
+            torch.set_num_threads(self.cfg.torch_threads)
+
     def run(self) -> dict:
         if self.finished is not None:
             return self.finished
@@ -194,7 +204,7 @@ class Experiment:
             metrics = {"train/success_rate": stats.success_rate, "train/return": stats.mean_return,
                        "time/steps_per_s": self.sampler.env_steps_per_call / sample_time,
                        "time/sample_s": sample_time}
-            metrics.update(self.agent.update(batch))
+            metrics.update(self.update(batch))
             if self._due(cfg.eval.every):
                 metrics.update(self._evaluate())
             self.wall_time += time.perf_counter() - start

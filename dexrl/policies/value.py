@@ -82,8 +82,10 @@ class ValueFitter:
         before = self._mse(features, targets)
         for _ in range(self.epochs):
             perm = torch.randperm(len(obs), generator=generator)
-            for idx in perm.split(self.batch_size):
-                loss = (self.net.mlp(features[idx]) - targets[idx]).pow(2).mean()
+            # shuffle once per epoch; the minibatches are then contiguous views
+            shuffled = zip(features[perm].split(self.batch_size), targets[perm].split(self.batch_size))
+            for x, y in shuffled:
+                loss = (self.net.mlp(x) - y).pow(2).mean()
                 self.optimizer.zero_grad()
                 loss.backward()
                 self.optimizer.step()
