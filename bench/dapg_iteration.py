@@ -40,6 +40,21 @@ def pure_simulation_seconds(env, actions: np.ndarray) -> float:
     return time.perf_counter() - start
 
 
+def time_calls(obj, name: str) -> list[float]:
+    """Wrap obj.name (on this instance) so that each call's wall time is appended to the returned list."""
+    seconds, fn = [], getattr(obj, name)
+
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            seconds.append(time.perf_counter() - start)
+
+    setattr(obj, name, timed)
+    return seconds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--iterations", type=int, default=5)
@@ -51,6 +66,9 @@ def main() -> None:
                                wandb=False, progress=False, eval=EvalSettings(every=0, episodes=1))
         ex = Experiment(cfg, Path(run_dir))
         ex.agent.pretrain()
+        parts = {"GAE": (ex.agent, "gae"), "NPG step": (ex.agent.optimizer, "step"),
+                 "value fit": (ex.agent.value_fitter, "fit")}
+        part_seconds = {name: time_calls(*where) for name, where in parts.items()}
         rows = []
         for k in range(args.iterations):
             start = time.perf_counter()
@@ -61,10 +79,13 @@ def main() -> None:
             actions = batch["action"].transpose(0, 1).double().numpy()
             sim = pure_simulation_seconds(ex.env, actions)
             rows.append((total, sampled - start, total - (sampled - start), sim))
-            print(f"iteration {k + 1}: whole {total:.2f} s (sampling {rows[-1][1]:.2f} s, update {rows[-1][2]:.2f} s),"
-                  f" pure simulation {sim:.2f} s, ratio {total / sim:.3f}", flush=True)
+            split = ", ".join(f"{name} {seconds[-1]:.2f} s" for name, seconds in part_seconds.items())
+            print(f"iteration {k + 1}: whole {total:.2f} s (sampling {rows[-1][1]:.2f} s, update {rows[-1][2]:.2f} s:"
+                  f" {split}), pure simulation {sim:.2f} s, ratio {total / sim:.3f}", flush=True)
     med = [statistics.median(c) for c in zip(*rows)]
     ratios = [r[0] / r[3] for r in rows]
+    print("update parts, median: " + ", ".join(f"{name} {statistics.median(seconds):.2f} s"
+                                               for name, seconds in part_seconds.items()))
     print(f"\nmedian over {len(rows)} iterations (torch threads: {torch.get_num_threads()} sampling, "
           f"{ex.update_threads} update):")
     print(f"| whole iteration (s) | sampling (s) | update + value fit (s) | pure simulation (s) | ratio |")
