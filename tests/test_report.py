@@ -108,6 +108,9 @@ def test_table_one_has_the_known_medians_spreads_and_hours(report):
     assert "| door | 44 (40–∞) | 4.89 | 148 (146–150) | 16.44 | – | – |" in md
     assert "| hammer | – | – | – | – | ∞ (∞–∞) | ∞ |" in md
     assert "| pen | 30 | 1.67 | – | – | – | – |" in md
+    # beside each row, the paper's N for the same task, algorithm and reward
+    assert (dapg["paper_n"], npg["paper_n"], hammer["paper_n"]) == ("42.0", "146.0", "inf")
+    assert "| door | DAPG (sp) | 3 | 0: 40, 1: 44, 2: ∞ | 44 | 0.50 | 0 | 42 |" in md
 
 
 def test_broken_failed_and_running_runs_are_reported_not_fatal(report):

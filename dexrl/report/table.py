@@ -17,10 +17,18 @@ from .runs import Run
 
 STEP_SECONDS = 0.01
 TASK_ORDER = ("relocate", "hammer", "door", "pen")  # the paper's rows
-ALGO_LABELS = {"dapg": "DAPG", "npg": "NPG", "bc": "BC", "bc_rl": "BC+RL", "ddpg": "DDPG", "ddpgfd": "DDPGfD"}
+ALGO_LABELS = {"dapg": "DAPG", "dapg_released": "DAPG-released", "npg": "NPG", "bc": "BC", "bc_rl": "BC+RL",
+               "ddpg": "DDPG", "ddpgfd": "DDPGfD"}
+# the paper's Table I, (task, algo, reward) -> N (inf: never); its RL is NPG
+PAPER_N = {
+    ("relocate", "dapg", "sparse"): 52, ("relocate", "npg", "shaped"): 880, ("relocate", "npg", "sparse"): math.inf,
+    ("hammer", "dapg", "sparse"): 55, ("hammer", "npg", "shaped"): 448, ("hammer", "npg", "sparse"): math.inf,
+    ("door", "dapg", "sparse"): 42, ("door", "npg", "shaped"): 146, ("door", "npg", "sparse"): math.inf,
+    ("pen", "dapg", "sparse"): 30, ("pen", "npg", "shaped"): 864, ("pen", "npg", "sparse"): 2900,
+}
 REWARD_LABELS = {"sparse": "sp", "shaped": "sh"}
 CSV_COLUMNS = ("task", "algo", "reward", "seeds", "in_progress", "n_median", "n_min", "n_max", "n_per_seed",
-               "hours_median", "n_eval_median", "final_success_mean")
+               "hours_median", "n_eval_median", "final_success_mean", "paper_n")
 
 
 def method_label(algo: str, reward: str) -> str:
@@ -56,6 +64,11 @@ class Row:
     @property
     def method(self) -> str:
         return method_label(self.algo, self.reward)
+
+    @property
+    def paper_n(self) -> float:
+        """The paper's N for this task, algorithm and reward; nan where the paper has none."""
+        return PAPER_N.get((self.task, self.algo, self.reward), math.nan)
 
 
 def table_rows(runs: list[Run]) -> list[Row]:
@@ -110,13 +123,13 @@ def to_markdown(rows: list[Row]) -> str:
             r = cell.get((task, method))
             cells += [n_cell(r), fmt(median(r.hours), 2)] if r else ["–", "–"]
         lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "| Task | Method | Seeds | N per seed | N (mean policy) | Final success | In progress |",
-              "|---|---|---|---|---|---|---|"]
+    lines += ["", "| Task | Method | Seeds | N per seed | N (mean policy) | Final success | In progress | Paper N |",
+              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         per_seed = ", ".join(f"{s}: {fmt(n)}" for s, n in zip(r.seeds, r.n)) or "–"
         success = fmt(statistics.fmean(r.final_success), 2) if r.final_success else "–"
         lines.append(f"| {r.task} | {r.method} | {len(r.seeds)} | {per_seed} | {fmt(median(r.n_eval))} "
-                     f"| {success} | {r.in_progress} |")
+                     f"| {success} | {r.in_progress} | {fmt(r.paper_n)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -134,5 +147,5 @@ def to_csv(rows: list[Row]) -> str:
         writer.writerow([r.task, r.algo, r.reward, len(r.seeds), r.in_progress, num(median(r.n)),
                          num(min(r.n, default=math.nan)), num(max(r.n, default=math.nan)),
                          " ".join(num(n) for n in r.n), num(median(r.hours)), num(median(r.n_eval)),
-                         num(statistics.fmean(r.final_success)) if r.final_success else ""])
+                         num(statistics.fmean(r.final_success)) if r.final_success else "", num(r.paper_n)])
     return buffer.getvalue()
