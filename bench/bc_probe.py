@@ -4,10 +4,13 @@ Clones the 25 human door demonstrations (or only the 6 that meet the success
 criterion when replayed) with each BC loss for 5 and 30 epochs, and scores
 each policy's mean and sampled actions on 100 fresh episodes. With the sparse
 reward, DAPG's RL term has no signal until some sampled episode reaches the
-goal, so this is the first thing to know about a sparse run.
+goal, so this is the first thing to know about a sparse run. --demos probes
+another demo file of the task, e.g. expert demos from `dexrl-demos generate`.
 
-    python bench/bc_probe.py
+    python bench/bc_probe.py [--demos PATH] [--task door]
 """
+
+import argparse
 
 from pathlib import Path
 
@@ -25,19 +28,24 @@ DEMOS = Path(__file__).resolve().parents[2] / "shared/demos/hand_dapg/door-v0_de
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--demos", default=str(DEMOS))
+    parser.add_argument("--task", default="door")
+    args = parser.parse_args()
     torch.set_num_threads(1)
-    demos = load_demos(DEMOS, "door")
-    replay = replay_demos("door", demos)
+    demos = load_demos(args.demos, args.task)
+    replay = replay_demos(args.task, demos)
     print("demos meeting the success criterion on replay:", int(replay.success.sum()), "goal steps:", replay.goal_steps)
     successful = [d for d, ok in zip(demos, replay.success) if ok]
-    env = make_env("door", 100, seed=5, threads=1)
+    env = make_env(args.task, 100, seed=5, threads=1)
+    obs_dim, act_dim = env.task.obs_dim, env.task.act_dim
     for name, subset in (("all", demos), ("successful", successful)):
         for loss in ("mse", "nll"):
             for epochs in (5, 30):
                 torch.manual_seed(0)
                 obs = torch.tensor(np.concatenate([d["observations"] for d in subset]), dtype=torch.float32)
                 act = torch.tensor(np.concatenate([d["actions"] for d in subset]), dtype=torch.float32)
-                net = GaussianMLP(39, 28)
+                net = GaussianMLP(obs_dim, act_dim)
                 set_normalisation_from_demos(net, obs, act)
                 behaviour_cloning(net, obs, act, epochs=epochs, loss_type=loss)
                 mean = evaluate(env, make_actor(net), 100).success_rate

@@ -102,6 +102,20 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
         assert (run / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().count("\n") == 2
 
 
+@needs_shared
+def test_the_update_gets_the_runs_cores_and_sampling_gets_torch_threads_back(tmp_path):
+    overrides = [o for o in TINY if not o.startswith("threads=")] + ["iterations=1", "threads=2"]
+    ex = Experiment(composed("algo=npg", *overrides), tmp_path / "run")
+    seen = []
+    update = ex.agent.update
+    ex.agent.update = lambda batch: seen.append(torch.get_num_threads()) or update(batch)
+    try:
+        ex.run()
+        assert seen == [2] and torch.get_num_threads() == 1  # torch_threads: 1 while sampling
+    finally:
+        torch.set_num_threads(1)
+
+
 def test_iterations_to_90_counts_rl_iterations_only():
     history = [{"iteration": 0, "eval/success_rate": 0.95}, {"iteration": 1, "train/success_rate": 0.5},
                {"iteration": 2, "train/success_rate": 0.91, "eval/success_rate": 0.8},
