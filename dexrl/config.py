@@ -86,8 +86,16 @@ class RewardConfig:
 
 @dataclass
 class DemosConfig:
+    name: str = "human"  # what they are (human, expert, none): reports keep runs on different demos apart
     source: str = "file"  # file (hand_dapg pickle, dexrl/Minari HDF5, or a Minari id) | none
     path: Optional[str] = None
+
+
+def saved_demos_name(demos: dict) -> str:
+    """demos.name of a saved config; saved before that key existed: none if it had no demos, else human."""
+    if demos.get("name"):
+        return str(demos["name"])
+    return "none" if demos.get("source") == "none" else "human"
 
 
 @dataclass

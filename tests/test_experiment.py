@@ -116,6 +116,18 @@ def test_the_update_gets_the_runs_cores_and_sampling_gets_torch_threads_back(tmp
         torch.set_num_threads(1)
 
 
+@needs_shared
+def test_a_run_saved_before_demos_name_existed_still_resumes(tmp_path):
+    run = tmp_path / "run"
+    Experiment(composed("algo=npg", "iterations=1", *TINY), run).run()
+    saved = json.loads((run / "config.json").read_text())
+    del saved["demos"]["name"]  # as dexrl wrote it before the key existed
+    (run / "config.json").write_text(json.dumps(saved))
+    summary = Experiment(composed("algo=npg", "iterations=2", "resume=true", *TINY), run).run()
+    assert summary["iterations"] == 2
+    assert json.loads((run / "config.json").read_text())["demos"]["name"] == "human"
+
+
 def test_iterations_to_90_counts_rl_iterations_only():
     history = [{"iteration": 0, "eval/success_rate": 0.95}, {"iteration": 1, "train/success_rate": 0.5},
                {"iteration": 2, "train/success_rate": 0.91, "eval/success_rate": 0.8},

@@ -19,14 +19,18 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def write_run(root: Path, task: str, algo: str, reward: str, seed: int, n=None, train=(), evals=(), steps=(),
-              horizon=200, finished=True) -> Path:
-    """A run folder as dexrl writes it: config.json, metrics/scalars/*.csv, summary.json if finished."""
-    run = root / f"{task}-{algo}-{reward}" / f"seed{seed}"
+              horizon=200, finished=True, demos=None) -> Path:
+    """A run folder as dexrl writes it: config.json, metrics/scalars/*.csv, summary.json if finished.
+
+    demos: the config's demos.name (None: a config written before that key existed)."""
+    run = root / f"{task}-{algo}-{reward}{'' if demos is None else '-' + demos}" / f"seed{seed}"
     scalars = run / "metrics" / "scalars"
     (scalars / "train").mkdir(parents=True)
     (scalars / "eval").mkdir()
     config = {"task": {"name": task}, "algo": {"name": algo, "rl": True}, "reward": {"type": reward}, "seed": seed,
               "iterations": 100, "trajectories_per_iter": 200}
+    if demos is not None:
+        config["demos"] = {"name": demos, "source": "file", "path": f"{demos}.hdf5"}
     (run / "config.json").write_text(json.dumps(config))
     for name, values, first in (("train/success_rate", train, 1), ("eval/success_rate", evals, 0),
                                 ("env_steps", steps, 1)):
@@ -50,6 +54,7 @@ def sweep(tmp_path_factory) -> Path:
     write_run(root, "door", "npg", "shaped", 0, n=146, train=[0.1])
     write_run(root, "door", "npg", "shaped", 1, n=150, train=[0.2])
     write_run(root, "pen", "dapg", "sparse", 0, n=30, train=[0.9], horizon=100)
+    write_run(root, "door", "dapg", "sparse", 0, n=12, train=[0.95], demos="expert")  # not the paper's demos
     write_run(root / "more", "hammer", "npg", "sparse", 0, train=[0.0])
     write_run(root / "more", "hammer", "npg", "sparse", 1, train=[0.0])
     corrupt = write_run(root / "more", "hammer", "npg", "sparse", 2, n=3)
@@ -84,8 +89,9 @@ def report(sweep, tmp_path_factory):
 
 
 def table(out: Path) -> dict:
+    """The rows on the paper's (human) demos or none, by (task, algo, reward)."""
     with open(out / "table1.csv", newline="") as f:
-        return {(r["task"], r["algo"], r["reward"]): r for r in csv.DictReader(f)}
+        return {(r["task"], r["algo"], r["reward"]): r for r in csv.DictReader(f) if r["demos"] in ("human", "none")}
 
 
 def test_table_one_has_the_known_medians_spreads_and_hours(report):
@@ -93,6 +99,9 @@ def test_table_one_has_the_known_medians_spreads_and_hours(report):
     rows = table(out)
     assert set(rows) == {("door", "dapg", "sparse"), ("door", "npg", "shaped"), ("pen", "dapg", "sparse"),
                          ("hammer", "npg", "sparse")}
+    expert = [r for r in csv.DictReader(open(out / "table1.csv")) if r["demos"] == "expert"]
+    assert [(r["task"], r["algo"], r["reward"], r["n_median"], r["paper_n"]) for r in expert] == [
+        ("door", "dapg", "sparse", "12.0", "")]  # its own row: runs on other demos are not pooled
     dapg = rows["door", "dapg", "sparse"]
     assert (dapg["seeds"], dapg["n_median"], dapg["n_min"], dapg["n_max"]) == ("3", "44.0", "40.0", "inf")
     assert dapg["n_per_seed"] == "40.0 44.0 inf"
@@ -104,13 +113,15 @@ def test_table_one_has_the_known_medians_spreads_and_hours(report):
     assert (hammer["seeds"], hammer["in_progress"], hammer["n_median"], hammer["hours_median"]) == ("2", "1", "inf",
                                                                                                   "inf")
     md = (out / "table1.md").read_text()
-    assert "| Task | DAPG (sp) N | DAPG (sp) Hours | NPG (sh) N | NPG (sh) Hours | NPG (sp) N | NPG (sp) Hours |" in md
-    assert "| door | 44 (40–∞) | 4.89 | 148 (146–150) | 16.44 | – | – |" in md
-    assert "| hammer | – | – | – | – | ∞ (∞–∞) | ∞ |" in md
-    assert "| pen | 30 | 1.67 | – | – | – | – |" in md
+    assert ("| Task | DAPG (sp) N | DAPG (sp) Hours | DAPG (sp, expert demos) N | DAPG (sp, expert demos) Hours "
+            "| NPG (sh) N | NPG (sh) Hours | NPG (sp) N | NPG (sp) Hours |") in md
+    assert "| door | 44 (40–∞) | 4.89 | 12 | 1.33 | 148 (146–150) | 16.44 | – | – |" in md
+    assert "| hammer | – | – | – | – | – | – | ∞ (∞–∞) | ∞ |" in md
+    assert "| pen | 30 | 1.67 | – | – | – | – | – | – |" in md
     # beside each row, the paper's N for the same task, algorithm and reward
     assert (dapg["paper_n"], npg["paper_n"], hammer["paper_n"]) == ("42.0", "146.0", "inf")
     assert "| door | DAPG (sp) | 3 | 0: 40, 1: 44, 2: ∞ | 44 | 0.50 | 0 | 42 |" in md
+    assert "| door | DAPG (sp, expert demos) | 1 | 0: 12 | 12 | 0.50 | 0 | – |" in md
 
 
 def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
@@ -158,7 +169,7 @@ def test_pngs_are_real_images_of_one_panel_per_task(report):
 def test_html_is_self_contained_with_configs_a_click_away(report):
     result, out = report
     html = (out / "report.html").read_text()
-    assert html.count("<details><summary>config</summary>") == len(result.runs) == 9
+    assert html.count("<details><summary>config</summary>") == len(result.runs) == 10
     assert html.count('src="data:image/png;base64,') == 2 + 1  # two curve figures, one heatmap
     assert 'src="data:video/mp4;base64,bm90IHJlYWxseSBhIHZpZGVv"' in html
     assert "http://" not in html and "https://" not in html and "<script" not in html
@@ -168,7 +179,7 @@ def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):
     p = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", str(tmp_path)], cwd=REPO,
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.splitlines()[0] == "9 runs (8 finished, 1 in progress), 3 skipped, 1 evaluations"
+    assert p.stdout.splitlines()[0] == "10 runs (9 finished, 1 in progress), 3 skipped, 1 evaluations"
     assert p.stdout.splitlines()[-1] == str(tmp_path / "report.html")
     missing = subprocess.run([sys.executable, "-m", "dexrl.cli.report", "/nowhere/runs"], cwd=REPO,
                              capture_output=True, text=True, timeout=300)

@@ -1,2 +1,3 @@
+name: none
 source: none
 path: null

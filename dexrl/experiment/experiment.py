@@ -30,7 +30,7 @@ from ..demos import load_demos
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
 from .checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
-from ..config import ExperimentConfig
+from ..config import ExperimentConfig, saved_demos_name
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
@@ -110,6 +110,8 @@ class Experiment:
     def _check_same_run(self) -> None:
         """A resumed run must be the same run: only its length and display may change."""
         saved = json.loads((self.run_dir / "config.json").read_text())
+        if isinstance(saved.get("demos"), dict):  # saved before demos.name existed
+            saved["demos"]["name"] = saved_demos_name(saved["demos"])
         now = json.loads(json.dumps(asdict(self.cfg)))
         free = RESUMABLE_CHANGES
         changed = sorted(k for k in set(saved) | set(now) if k not in free and saved.get(k) != now.get(k))

@@ -47,8 +47,8 @@ def bands_by_task(runs: list[Run], curve: str, x: str) -> dict[str, dict[str, Ba
     for run in runs:
         groups.setdefault(run.key, []).append(run)
     out: dict[str, dict[str, Band]] = {}
-    for (task, algo, reward), members in sorted(groups.items()):
+    for (task, algo, reward, demos), members in sorted(groups.items()):
         b = band(members, curve, x)
         if b is not None:
-            out.setdefault(task, {})[method_label(algo, reward)] = b
+            out.setdefault(task, {})[method_label(algo, reward, demos)] = b
     return out

@@ -12,6 +12,7 @@ from typing import Optional, Union
 
 import yaml
 
+from ..config import saved_demos_name
 from .scalars import read_scalars
 
 CURVES = ("train/success_rate", "train/return", "eval/success_rate", "eval/return")
@@ -33,6 +34,7 @@ class Run:
     algo: str
     reward: str
     seed: int
+    demos: str  # human, expert, none
     config: dict
     summary: Optional[dict]  # None while in progress
     curves: dict[str, dict[int, float]]  # CURVES -> {iteration: value}
@@ -46,8 +48,8 @@ class Run:
         return self.summary is not None
 
     @property
-    def key(self) -> tuple[str, str, str]:
-        return self.task, self.algo, self.reward
+    def key(self) -> tuple[str, str, str, str]:
+        return self.task, self.algo, self.reward, self.demos
 
     @property
     def iterations_done(self) -> int:
@@ -148,5 +150,5 @@ def read_run(path: Path) -> Union[Run, Skipped]:
     env_steps, dropped = read_scalars(scalars / "env_steps.csv")
     if dropped:
         warnings.append(f"env_steps.csv: {dropped} malformed line(s) ignored")
-    return Run(path=path, **identity, config=config or {}, summary=summary, curves=curves, env_steps=env_steps,
+    return Run(path=path, **identity, demos=saved_demos_name(_get(config or {}, "demos") or {}), config=config or {}, summary=summary, curves=curves, env_steps=env_steps,
                updated=_updated(path), videos=sorted(path.rglob("*.mp4")), warnings=warnings)

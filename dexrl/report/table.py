@@ -27,13 +27,14 @@ PAPER_N = {
     ("pen", "dapg", "sparse"): 30, ("pen", "npg", "shaped"): 864, ("pen", "npg", "sparse"): 2900,
 }
 REWARD_LABELS = {"sparse": "sp", "shaped": "sh"}
-CSV_COLUMNS = ("task", "algo", "reward", "seeds", "in_progress", "n_median", "n_min", "n_max", "n_per_seed",
+CSV_COLUMNS = ("task", "algo", "reward", "demos", "seeds", "in_progress", "n_median", "n_min", "n_max", "n_per_seed",
                "hours_median", "n_eval_median", "final_success_mean", "paper_n")
 
 
-def method_label(algo: str, reward: str) -> str:
-    """The paper's names: "DAPG (sp)", "NPG (sh)"."""
-    return f"{ALGO_LABELS.get(algo, algo)} ({REWARD_LABELS.get(reward, reward)})"
+def method_label(algo: str, reward: str, demos: str = "human") -> str:
+    """The paper's names: "DAPG (sp)", "NPG (sh)"; "DAPG (sp, expert demos)" for demos other than the paper's."""
+    extra = "" if demos in ("human", "none") else f", {demos} demos"
+    return f"{ALGO_LABELS.get(algo, algo)} ({REWARD_LABELS.get(reward, reward)}{extra})"
 
 
 def robot_hours(n: float, trajectories_per_iter: int, horizon: int) -> float:
@@ -54,6 +55,7 @@ class Row:
     task: str
     algo: str
     reward: str
+    demos: str
     seeds: list[int] = field(default_factory=list)  # finished runs
     n: list[float] = field(default_factory=list)  # per seed, inf: never
     n_eval: list[float] = field(default_factory=list)  # the same for the mean-policy evaluations
@@ -63,11 +65,18 @@ class Row:
 
     @property
     def method(self) -> str:
-        return method_label(self.algo, self.reward)
+        return method_label(self.algo, self.reward, self.demos)
+
+    @property
+    def paper_demos(self) -> bool:
+        """The paper's human demonstrations, or none."""
+        return self.demos in ("human", "none")
 
     @property
     def paper_n(self) -> float:
-        """The paper's N for this task, algorithm and reward; nan where the paper has none."""
+        """The paper's N for this task, algorithm and reward (with the paper's demos); nan where it has none."""
+        if not self.paper_demos:
+            return math.nan
         return PAPER_N.get((self.task, self.algo, self.reward), math.nan)
 
 
@@ -87,7 +96,8 @@ def table_rows(runs: list[Run]) -> list[Row]:
         if isinstance(s.get("final_success_rate"), (int, float)):
             row.final_success.append(float(s["final_success_rate"]))
     order = {t: i for i, t in enumerate(TASK_ORDER)}
-    return sorted(rows.values(), key=lambda r: (order.get(r.task, len(order)), r.task, r.algo, r.reward))
+    return sorted(rows.values(),
+                  key=lambda r: (order.get(r.task, len(order)), r.task, r.algo, r.reward, not r.paper_demos, r.demos))
 
 
 def fmt(x: float, digits: int = 0) -> str:
@@ -109,7 +119,8 @@ def n_cell(row: Row) -> str:
 
 def to_markdown(rows: list[Row]) -> str:
     algo_order = {a: i for i, a in enumerate(ALGO_LABELS)}
-    methods = sorted({(algo_order.get(r.algo, len(algo_order)), r.algo, r.reward, r.method) for r in rows})
+    methods = sorted({(algo_order.get(r.algo, len(algo_order)), r.algo, r.reward, not r.paper_demos, r.demos, r.method)
+                      for r in rows})  # the paper's demos first
     tasks = list(dict.fromkeys(r.task for r in rows))
     cell = {(r.task, r.method): r for r in rows}
     lines = ["# Table I: iterations N to 90 % success and robot hours", "",
@@ -144,7 +155,7 @@ def to_csv(rows: list[Row]) -> str:
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
     for r in rows:
-        writer.writerow([r.task, r.algo, r.reward, len(r.seeds), r.in_progress, num(median(r.n)),
+        writer.writerow([r.task, r.algo, r.reward, r.demos, len(r.seeds), r.in_progress, num(median(r.n)),
                          num(min(r.n, default=math.nan)), num(max(r.n, default=math.nan)),
                          " ".join(num(n) for n in r.n), num(median(r.hours)), num(median(r.n_eval)),
                          num(statistics.fmean(r.final_success)) if r.final_success else "", num(r.paper_n)])
