@@ -1,0 +1,103 @@
+"""The paper's training experiments, one command each: runs for several seeds, then their table.
+
+Each experiment is a set of `dexrl` runs (task x algo x reward x demos) for
+--seeds, made one after another as run folders under --out in the CLI's own
+layout (<task>-<algo>-<reward>[-<demos>demos]/seed<k>), always with
+resume=true: a run that was cut off continues, a finished one is skipped, so
+running the command again completes an experiment. At the end, one line per
+run: N to 90 % (sampled trajectories and mean policy), final mean-policy
+success, env steps, wall time, env steps per second while sampling and
+overall, and gradient steps per second for the off-policy methods.
+
+    python bench/reproduce.py door-dapg-shaped                 # seeds 0 1 2, 50 iterations
+    python bench/reproduce.py door-ddpg --out outputs/bench/ddpg_door -- algo.update_to_data=0.01 threads=1
+    python bench/reproduce.py door-dapg-sparse --seeds 0 --iterations 2 -- trajectories_per_iter=4 num_envs=4
+
+Arguments after -- are passed to every run as Hydra overrides. `dexrl-report
+--out DIR <the --out folder>` draws the curves and Table I from the same folders.
+"""
+
+import argparse
+import csv
+import json
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+# experiment -> (task, [(algo, reward, demos)], iterations); demos: a conf/demos option
+EXPERIMENTS = {
+    # the released code's DAPG with the shaped reward (what it actually ran); paper: N = 42
+    "door-dapg-shaped": ("door", [("dapg_released", "shaped", "human")], 50),
+    # the paper's DAPG with the sparse reward (its Table I setting); paper: N = 42
+    "door-dapg-sparse": ("door", [("dapg", "sparse", "human")], 50),
+    # DDPG (shaped) and DDPGfD (sparse, human demos) for the budget of 50 DAPG iterations
+    "door-ddpg": ("door", [("ddpg", "shaped", "none"), ("ddpgfd", "sparse", "human")], 50),
+    # NPG from scratch, shaped reward; paper: N = 146
+    "door-npg": ("door", [("npg", "shaped", "none")], 200),
+}
+PAPER_DEMOS = ("human", "none")
+
+
+def run_dir(out: Path, task: str, algo: str, reward: str, demos: str, seed: int) -> Path:
+    suffix = "" if demos in PAPER_DEMOS else f"-{demos}demos"
+    return out / f"{task}-{algo}-{reward}{suffix}" / f"seed{seed}"
+
+
+def train(task: str, algo: str, reward: str, demos: str, seed: int, iterations: int, out: Path,
+          extra: list[str]) -> None:
+    command = [sys.executable, "-m", "dexrl.cli.train", f"task={task}", f"algo={algo}", f"reward={reward}",
+               f"demos={demos}", f"seed={seed}", f"iterations={iterations}", "resume=true",
+               f"hydra.run.dir={run_dir(out, task, algo, reward, demos, seed)}", *extra]
+    print(" ".join(command[1:]), flush=True)
+    subprocess.run(command, cwd=REPO, check=True)
+
+
+def mean_scalar(run: Path, name: str) -> float:
+    """The mean over iterations of a logged scalar (NaN if it was never logged)."""
+    path = run / "metrics" / "scalars" / f"{name}.csv"
+    if not path.is_file():
+        return float("nan")
+    with open(path, newline="") as f:
+        values = [float(row[1]) for row in csv.reader(f) if row]
+    return statistics.mean(values) if values else float("nan")
+
+
+def table_line(run: Path, algo: str, reward: str, demos: str, seed: int) -> str:
+    s = json.loads((run / "summary.json").read_text())
+    n = lambda key: "∞" if s[key] is None else str(s[key])  # noqa: E731
+    grad = mean_scalar(run, "time/ddpg_gradient_steps_per_s")
+    return (f"| {algo} | {reward} | {demos} | {seed} | {n('iterations_to_90')} | {n('iterations_to_90_eval')} "
+            f"| {s['final_success_rate']:.2f} | {s['env_steps']:,} | {s['wall_time_s']:.0f} "
+            f"| {mean_scalar(run, 'time/steps_per_s'):.0f} | {s['env_steps'] / s['wall_time_s']:.0f} "
+            f"| {'–' if grad != grad else f'{grad:.0f}'} |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("experiment", choices=sorted(EXPERIMENTS))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--iterations", type=int, help="RL iterations per run (default: the experiment's)")
+    parser.add_argument("--out", type=Path, default=REPO / "outputs" / "runs")
+    argv = sys.argv[1:]
+    cut = argv.index("--") if "--" in argv else len(argv)
+    args = parser.parse_args(argv[:cut])
+    args.overrides = argv[cut + 1:]  # Hydra overrides for every run
+    task, runs, iterations = EXPERIMENTS[args.experiment]
+    iterations = args.iterations or iterations
+    for seed in args.seeds:
+        for algo, reward, demos in runs:
+            train(task, algo, reward, demos, seed, iterations, args.out, args.overrides)
+    print(f"\n{args.experiment}: {task}, {iterations} iterations")
+    print("| algo | reward | demos | seed | N to 90 % | N (mean policy) | final success | env steps | wall time (s) "
+          "| env steps/s sampling | env steps/s overall | gradient steps/s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for algo, reward, demos in runs:
+        for seed in args.seeds:
+            print(table_line(run_dir(args.out, task, algo, reward, demos, seed), algo, reward, demos, seed))
+
+
+if __name__ == "__main__":
+    main()
