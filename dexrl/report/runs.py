@@ -150,5 +150,6 @@ def read_run(path: Path) -> Union[Run, Skipped]:
     env_steps, dropped = read_scalars(scalars / "env_steps.csv")
     if dropped:
         warnings.append(f"env_steps.csv: {dropped} malformed line(s) ignored")
-    return Run(path=path, **identity, demos=saved_demos_name(_get(config or {}, "demos") or {}), config=config or {}, summary=summary, curves=curves, env_steps=env_steps,
-               updated=_updated(path), videos=sorted(path.rglob("*.mp4")), warnings=warnings)
+    demos = saved_demos_name(_get(config or {}, "demos") or {})
+    return Run(path=path, **identity, demos=demos, config=config or {}, summary=summary, curves=curves,
+               env_steps=env_steps, updated=_updated(path), videos=sorted(path.rglob("*.mp4")), warnings=warnings)

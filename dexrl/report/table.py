@@ -27,13 +27,14 @@ PAPER_N = {
     ("pen", "dapg", "sparse"): 30, ("pen", "npg", "shaped"): 864, ("pen", "npg", "sparse"): 2900,
 }
 REWARD_LABELS = {"sparse": "sp", "shaped": "sh"}
+PAPER_DEMOS = ("human", "none")  # demos.name of the paper's runs: its human demonstrations, or none
 CSV_COLUMNS = ("task", "algo", "reward", "demos", "seeds", "in_progress", "n_median", "n_min", "n_max", "n_per_seed",
                "hours_median", "n_eval_median", "final_success_mean", "paper_n")
 
 
 def method_label(algo: str, reward: str, demos: str = "human") -> str:
     """The paper's names: "DAPG (sp)", "NPG (sh)"; "DAPG (sp, expert demos)" for demos other than the paper's."""
-    extra = "" if demos in ("human", "none") else f", {demos} demos"
+    extra = "" if demos in PAPER_DEMOS else f", {demos} demos"
     return f"{ALGO_LABELS.get(algo, algo)} ({REWARD_LABELS.get(reward, reward)}{extra})"
 
 
@@ -70,7 +71,7 @@ class Row:
     @property
     def paper_demos(self) -> bool:
         """The paper's human demonstrations, or none."""
-        return self.demos in ("human", "none")
+        return self.demos in PAPER_DEMOS
 
     @property
     def paper_n(self) -> float:
