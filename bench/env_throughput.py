@@ -28,7 +28,8 @@ for a quiet machine and is retried if other processes used CPU meanwhile; a
 single-thread speed probe before each one records the drift. Torch runs on one
 thread so that MuJoCo's threads get the cores.
 
-    .venv/bin/python bench/env_throughput.py --task door --out docs/benchmarks.md
+    .venv/bin/python bench/env_throughput.py --task door --out docs/benchmarks.md run.json
+    .venv/bin/python bench/env_throughput.py --from-json run.json --out docs/benchmarks.md  # re-render only
 """
 
 from __future__ import annotations
