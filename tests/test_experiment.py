@@ -80,9 +80,9 @@ def test_demos_of_the_wrong_task_are_refused_before_training(tmp_path):
 
 
 def metrics(run: Path) -> dict:
-    """Every logged scalar but the timings."""
+    """Every logged scalar but the timings, byte for byte."""
     scalars = run / "metrics" / "scalars"
-    return {p.relative_to(scalars).as_posix(): p.read_text() for p in sorted(scalars.rglob("*.csv"))
+    return {p.relative_to(scalars).as_posix(): p.read_bytes() for p in sorted(scalars.rglob("*.csv"))
             if p.parent.name != "time"}
 
 

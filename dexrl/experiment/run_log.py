@@ -48,7 +48,7 @@ class RunLog:
             with open(path, newline="") as f:
                 rows = [r for r in csv.reader(f) if r and int(float(r[0])) <= step]
             with open(path, "w", newline="") as f:
-                csv.writer(f).writerows(rows)
+                csv.writer(f, lineterminator="\n").writerows(rows)  # as torchrl's CSVLogger writes them
 
     def close(self) -> None:
         for fd in self.csv.experiment.files.values():
