@@ -18,12 +18,14 @@ Arguments after -- are passed to every run as Hydra overrides. `dexrl-report
 """
 
 import argparse
-import csv
 import json
 import statistics
 import subprocess
 import sys
 from pathlib import Path
+
+from dexrl.report.scalars import read_scalars
+from dexrl.report.table import PAPER_DEMOS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -38,7 +40,6 @@ EXPERIMENTS = {
     # NPG from scratch, shaped reward; paper: N = 146
     "door-npg": ("door", [("npg", "shaped", "none")], 200),
 }
-PAPER_DEMOS = ("human", "none")
 
 
 def run_dir(out: Path, task: str, algo: str, reward: str, demos: str, seed: int) -> Path:
@@ -57,12 +58,8 @@ def train(task: str, algo: str, reward: str, demos: str, seed: int, iterations: 
 
 def mean_scalar(run: Path, name: str) -> float:
     """The mean over iterations of a logged scalar (NaN if it was never logged)."""
-    path = run / "metrics" / "scalars" / f"{name}.csv"
-    if not path.is_file():
-        return float("nan")
-    with open(path, newline="") as f:
-        values = [float(row[1]) for row in csv.reader(f) if row]
-    return statistics.mean(values) if values else float("nan")
+    values, _ = read_scalars(run / "metrics" / "scalars" / f"{name}.csv")
+    return statistics.mean(values.values()) if values else float("nan")
 
 
 def table_line(run: Path, algo: str, reward: str, demos: str, seed: int) -> str:
