@@ -30,6 +30,8 @@ thread so that MuJoCo's threads get the cores.
 
     .venv/bin/python bench/env_throughput.py --task door --out docs/benchmarks.md run.json
     .venv/bin/python bench/env_throughput.py --from-json run.json --out docs/benchmarks.md  # re-render only
+    .venv/bin/python bench/env_throughput.py --skip a "a'" b c d e --limit-nbatch --batch-nbatch --profile 64
+                                            # only where (b)'s time goes: breakdown and cProfile
 """
 
 from __future__ import annotations
