@@ -715,7 +715,6 @@ def main(argv=None) -> int:
             case["rates"].append(rate)
             case["foreign_cores"].append(foreign)
             case["probe"].append(speed)
-            case.setdefault("round_rates", {})[rnd] = rate
             print(f"  {case['id']:3s} {case['name']:62s} {case['num_envs']:4d}  {rate:10,.0f} steps/s  "
                   f"other load {foreign:.2f}  probe {speed:,.0f} mj_steps/s", flush=True)
     for case in cases:
