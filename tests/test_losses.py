@@ -233,6 +233,20 @@ def test_value_fitter_reduces_mse():
     assert all(p.grad is not None for p in fitter.net.parameters())
 
 
+@pytest.mark.parametrize("hidden", [(128, 128), (16, 8, 4)])
+def test_value_fitter_hand_gradients_equal_autograd(hidden):
+    """The fitter backpropagates by hand for speed; its gradients are autograd's."""
+    obs, step_count, targets = synthetic_values(n=64)
+    torch.manual_seed(0)
+    net = ValueBaseline(obs.shape[1], hidden).double()
+    x, y = net.features(obs.double(), step_count), targets.double()
+    (net.mlp(x) - y).pow(2).mean().backward()
+    expected = [p.grad.clone() for p in net.parameters()]
+    ValueFitter(net)._set_mse_gradients(x, y)
+    for p, g in zip(net.parameters(), expected):
+        torch.testing.assert_close(p.grad, g, rtol=1e-10, atol=1e-12)
+
+
 def test_value_fitter_state_dict_round_trip():
     obs, step_count, targets = synthetic_values()
     torch.manual_seed(0)
