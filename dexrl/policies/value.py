@@ -93,7 +93,7 @@ class ValueFitter:
     def _set_mse_gradients(self, x: torch.Tensor, y: torch.Tensor) -> None:
         """Backpropagate mean((mlp(x) - y)^2) through the ReLU MLP by hand into each ``.grad``.
 
-        The same gradients as autograd's (tests/test_value.py), in about 60 % of the time:
+        The same gradients as autograd's (tests/test_losses.py), in about 60 % of the time:
         on minibatches of 64, autograd's per-node bookkeeping is most of a step's cost.
         """
         linears = self.net.mlp[::2]  # Linear, ReLU, ..., Linear
