@@ -4,10 +4,13 @@ The CLI registers them with Hydra (dexrl.cli._hydra), which checks every key and
 wrong type fails before any work. The experiment and tools take these plain
 dataclasses, so they run from Python without Hydra:
 
-    Experiment(ExperimentConfig(task=TaskConfig("pen"), reward=RewardConfig("sparse")), run_dir)
+    Experiment(ExperimentConfig(task=TaskConfig("pen"), reward=RewardConfig("sparse"),
+                                demos=DemosConfig(path="data/pen-expert-v0.hdf5")), run_dir)
+
+Their defaults are the paper's DAPG (algo PolicyGradientConfig()), which reads demos.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Optional
 
 
@@ -91,6 +94,15 @@ class DemosConfig:
     path: Optional[str] = None
 
 
+PAPER_DEMOS = ("human", "none")  # demos.name of the paper's runs: its human demonstrations, or none
+
+
+def run_name(task: str, algo: str, reward: str, demos: str) -> str:
+    """A run's folder name: <task>-<algo>-<reward>, plus -<demos>demos unless they are the paper's."""
+    suffix = "" if demos in PAPER_DEMOS else f"-{demos}demos"
+    return f"{task}-{algo}-{reward}{suffix}"
+
+
 def saved_demos_name(demos: dict) -> str:
     """demos.name of a saved config; saved before that key existed: none if it had no demos, else human."""
     if demos.get("name"):
@@ -104,7 +116,7 @@ class PolicyGradientConfig:
 
     name: str = "dapg"
     rl: bool = True  # False: behaviour cloning only
-    # policy (ALGORITHMS.md: (32, 32) tanh, log-std 0 with a floor of -3)
+    # policy (docs/algorithms.md: (32, 32) tanh, log-std 0 with a floor of -3)
     hidden_sizes: list[int] = field(default_factory=lambda: [32, 32])
     init_log_std: float = 0.0
     min_log_std: float = -3.0
@@ -129,6 +141,10 @@ class PolicyGradientConfig:
     value_batch_size: int = 64
     value_lr: float = 1e-3
     value_weight_decay: float = 1e-3
+
+    def reads_demos(self) -> bool:
+        """BC pretraining or the demo term of eq. 6 read demonstrations."""
+        return self.bc_epochs > 0 or (self.rl and self.lam0 > 0)
 
 
 @dataclass
@@ -165,6 +181,29 @@ class DDPGConfig:
     n_step: int = 1  # > 1: a critic term on n-step targets, weighted nstep_weight
     nstep_weight: float = 0.0
     pretrain_steps: int = 0  # gradient steps on the demos alone before interaction
+
+    def reads_demos(self) -> bool:
+        return self.demos_in_buffer
+
+
+ALGO_CONFIGS = (PolicyGradientConfig, DDPGConfig)  # the algorithm families
+
+
+def saved_algo_config(algo: dict):
+    """The typed config of a saved run's algo section (config.json): the family whose fields it holds."""
+    for cls in ALGO_CONFIGS:
+        if set(algo) <= {f.name for f in fields(cls)}:
+            return cls(**algo)
+    raise ValueError(f"saved algo config {algo.get('name')!r} fits no algorithm family")
+
+
+def recorded_demos_name(config: dict) -> str:
+    """demos.name of a saved run; none if its algorithm read no demos (older runs recorded the default)."""
+    try:
+        reads = saved_algo_config(config.get("algo") or {}).reads_demos()
+    except (TypeError, ValueError):
+        reads = True  # an algo section of no known family: trust what was recorded
+    return saved_demos_name(config.get("demos") or {}) if reads else "none"
 
 
 @dataclass

@@ -16,8 +16,9 @@ from shared_data import DOOR_DEMOS, needs_shared
 
 from dexrl.cli._hydra import CONF_DIR, register_configs
 from dexrl.algorithms import AGENTS
+from dexrl.config import recorded_demos_name
 from dexrl.experiment import Experiment, ExperimentConfig
-from dexrl.experiment.experiment import first_iteration_reaching, validate
+from dexrl.experiment.experiment import claim_run_folder, first_iteration_reaching, validate
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["trajectories_per_iter=4", "num_envs=4", "eval.episodes=2", "eval.every=1", "wandb=false",
@@ -119,13 +120,41 @@ def test_the_update_gets_the_runs_cores_and_sampling_gets_torch_threads_back(tmp
 @needs_shared
 def test_a_run_saved_before_demos_name_existed_still_resumes(tmp_path):
     run = tmp_path / "run"
-    Experiment(composed("algo=npg", "iterations=1", *TINY), run).run()
+    Experiment(composed("algo=dapg", "iterations=1", *TINY), run).run()
     saved = json.loads((run / "config.json").read_text())
     del saved["demos"]["name"]  # as dexrl wrote it before the key existed
     (run / "config.json").write_text(json.dumps(saved))
-    summary = Experiment(composed("algo=npg", "iterations=2", "resume=true", *TINY), run).run()
+    summary = Experiment(composed("algo=dapg", "iterations=2", "resume=true", *TINY), run).run()
     assert summary["iterations"] == 2
     assert json.loads((run / "config.json").read_text())["demos"]["name"] == "human"
+
+
+@needs_shared
+def test_a_run_without_demos_records_none_and_resumes_an_older_record_of_the_default(tmp_path):
+    run = tmp_path / "run"
+    no_bc = [*TINY, "algo.bc_epochs=0"]  # plain NPG: reads no demos
+    Experiment(composed("algo=npg", "demos=human", "iterations=1", *no_bc), run).run()
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["demos"] == {"name": "none", "source": "none", "path": None}
+    assert recorded_demos_name(saved) == "none"
+    saved["demos"] = {"name": "human", "source": "file", "path": "demos.pickle"}  # as older dexrl recorded npg
+    (run / "config.json").write_text(json.dumps(saved))
+    assert recorded_demos_name(saved) == "none"  # the report files it with NPG's other runs
+    summary = Experiment(composed("algo=npg", "iterations=2", "resume=true", *no_bc), run).run()
+    assert summary["iterations"] == 2
+    assert json.loads((run / "config.json").read_text())["demos"]["name"] == "none"
+
+
+@needs_shared
+def test_a_run_folder_that_another_run_holds_is_refused_before_any_work(tmp_path):
+    run = tmp_path / "run"
+    held = claim_run_folder(run)  # as a parallel sweep job with the same folder would
+    with pytest.raises(ValueError, match=f"run folder {run} is in use by another running dexrl process"):
+        Experiment(composed("algo=npg", "iterations=1", *TINY), run)
+    assert sorted(p.name for p in run.iterdir()) == ["run.lock"]  # nothing written
+    held.close()
+    assert Experiment(composed("algo=npg", "iterations=1", *TINY), run).run()["iterations"] == 1
+    claim_run_folder(run).close()  # a finished run lets go of its folder
 
 
 def test_iterations_to_90_counts_rl_iterations_only():

@@ -19,15 +19,16 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def write_run(root: Path, task: str, algo: str, reward: str, seed: int, n=None, train=(), evals=(), steps=(),
-              horizon=200, finished=True, demos=None) -> Path:
+              horizon=200, finished=True, demos=None, algo_config=()) -> Path:
     """A run folder as dexrl writes it: config.json, metrics/scalars/*.csv, summary.json if finished.
 
-    demos: the config's demos.name (None: a config written before that key existed)."""
+    demos: the config's demos.name (None: a config written before that key existed);
+    algo_config: (key, value) pairs of the config's algo section besides name and rl."""
     run = root / f"{task}-{algo}-{reward}{'' if demos is None else '-' + demos}" / f"seed{seed}"
     scalars = run / "metrics" / "scalars"
     (scalars / "train").mkdir(parents=True)
     (scalars / "eval").mkdir()
-    config = {"task": {"name": task}, "algo": {"name": algo, "rl": True}, "reward": {"type": reward}, "seed": seed,
+    config = {"task": {"name": task}, "algo": {"name": algo, "rl": True, **dict(algo_config)}, "reward": {"type": reward}, "seed": seed,
               "iterations": 100, "trajectories_per_iter": 200}
     if demos is not None:
         config["demos"] = {"name": demos, "source": "file", "path": f"{demos}.hdf5"}
@@ -51,8 +52,9 @@ def sweep(tmp_path_factory) -> Path:
     write_run(root, "door", "dapg", "sparse", 0, n=40, train=[0.5, 0.95], evals=[0.0, 0.6, 1.0], steps=[40000, 80000])
     write_run(root, "door", "dapg", "sparse", 1, n=44, train=[0.3, 0.85], evals=[0.0, 0.2, 0.9], steps=[40000, 80000])
     write_run(root, "door", "dapg", "sparse", 2, n=None, train=[0.1, 0.2], evals=[0.0], steps=[39000, 79000])
-    write_run(root, "door", "npg", "shaped", 0, n=146, train=[0.1])
-    write_run(root, "door", "npg", "shaped", 1, n=150, train=[0.2])
+    no_demos = [("bc_epochs", 0), ("lam0", 0.0)]  # plain NPG; seed 1 as older dexrl recorded it: the default demos
+    write_run(root, "door", "npg", "shaped", 0, n=146, train=[0.1], demos="none", algo_config=no_demos)
+    write_run(root, "door", "npg", "shaped", 1, n=150, train=[0.2], demos="human", algo_config=no_demos)
     write_run(root, "pen", "dapg", "sparse", 0, n=30, train=[0.9], horizon=100)
     write_run(root, "door", "dapg", "sparse", 0, n=12, train=[0.95], demos="expert")  # not the paper's demos
     write_run(root / "more", "hammer", "npg", "sparse", 0, train=[0.0])

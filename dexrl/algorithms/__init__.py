@@ -6,9 +6,9 @@ An agent gives the experiment loop what it needs and nothing of how it learns:
   update(batch)    one iteration on that iteration's (E, T) episodes with their "mask" -> metrics
   policy_record()  the policy, as dexrl-eval loads it
   state_dict() / load_state_dict()   everything needed to continue exactly
-  needs_demos(cfg) (static) whether the config reads demonstrations
   checks(cfg)      (static) (ok, key, expected, got) for each of the family's config values
-Agents are built from their config, the run's env (its sizes, task and reward) and the demos.
+Agents are built from their config, the run's env (its sizes, task and reward) and the demos;
+whether they read demos, the config says (reads_demos()).
 """
 
 from ..baselines import DDPGAgent
@@ -26,10 +26,6 @@ def _agent_class(cfg):
                          f"{', '.join(c.__name__ for c in AGENTS)}") from None
 
 
-def needs_demos(cfg) -> bool:
-    return _agent_class(cfg).needs_demos(cfg)
-
-
 def algorithm_checks(cfg) -> list[tuple]:
     return _agent_class(cfg).checks(cfg)
 
@@ -38,4 +34,4 @@ def build_agent(cfg, env, demos=None):
     return _agent_class(cfg)(cfg, env, demos)
 
 
-__all__ = ["AGENTS", "algorithm_checks", "build_agent", "needs_demos", "DDPGAgent", "PolicyGradientAgent"]
+__all__ = ["AGENTS", "algorithm_checks", "build_agent", "DDPGAgent", "PolicyGradientAgent"]

@@ -34,11 +34,6 @@ class PolicyGradientAgent:
     """The policy, its value baseline, and the update of one NPG/DAPG iteration."""
 
     @staticmethod
-    def needs_demos(cfg: PolicyGradientConfig) -> bool:
-        """BC pretraining or the demo term of eq. 6 read demonstrations."""
-        return cfg.bc_epochs > 0 or (cfg.rl and cfg.lam0 > 0)
-
-    @staticmethod
     def checks(cfg: PolicyGradientConfig) -> list[tuple]:
         """(ok, key, expected, got) for each value of the family."""
         return [
@@ -55,7 +50,7 @@ class PolicyGradientAgent:
     def __init__(self, cfg: PolicyGradientConfig, env, demos: Optional[list[dict]] = None):
         self.cfg = cfg
         obs_dim, act_dim = env.task.obs_dim, env.task.act_dim
-        if self.needs_demos(cfg) and not demos:
+        if cfg.reads_demos() and not demos:
             raise ValueError(f"algo {cfg.name} needs demonstrations (bc_epochs={cfg.bc_epochs}, lam0={cfg.lam0}); "
                              "set demos.path")
         self.demos = demo_tensors(demos) if demos else None

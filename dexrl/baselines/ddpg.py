@@ -50,10 +50,6 @@ class DDPGAgent:
     """Deterministic actor, Q critic, their targets, and the replay memory."""
 
     @staticmethod
-    def needs_demos(cfg: DDPGConfig) -> bool:
-        return cfg.demos_in_buffer
-
-    @staticmethod
     def checks(cfg: DDPGConfig) -> list[tuple]:
         """(ok, key, expected, got) for each value of the family."""
         return [
@@ -82,7 +78,7 @@ class DDPGAgent:
 
     def __init__(self, cfg: DDPGConfig, env: AdroitEnv, demos: Optional[list[dict]] = None):
         self.cfg = cfg
-        if self.needs_demos(cfg) and not demos:
+        if cfg.reads_demos() and not demos:
             raise ValueError(f"algo {cfg.name} keeps demonstrations in its replay buffer; set demos.path")
         obs_dim, act_dim = env.task.obs_dim, env.task.act_dim
         self.policy = DeterministicMLP(obs_dim, act_dim, cfg.hidden_sizes)

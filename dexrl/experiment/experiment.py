@@ -14,23 +14,24 @@ without one, and returns the saved summary, doing nothing, of a run that already
 ended at the requested iteration: a re-run sweep skips finished runs.
 """
 
+import fcntl
 import json
 import os
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Optional
+from typing import IO, Optional
 
 import torch
 from tqdm import tqdm
 
-from ..algorithms import algorithm_checks, build_agent, needs_demos
+from ..algorithms import algorithm_checks, build_agent
 from ..collectors import EpisodeSampler, episode_stats
 from ..demos import load_demos
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
 from .checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
-from ..config import ExperimentConfig, saved_demos_name
+from ..config import DemosConfig, ExperimentConfig, saved_demos_name
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
@@ -69,9 +70,29 @@ def validate(cfg: ExperimentConfig) -> None:
             raise ValueError(f"{key} must be {expected}, got {got!r}")
 
 
+def claim_run_folder(run_dir: Path) -> IO:
+    """Lock run_dir/run.lock for this run; refuse a folder that another running process holds.
+
+    Two jobs of one sweep whose configs map to the same folder would otherwise both write
+    there. The lock is the OS's (flock): it ends with the process, even on SIGKILL, so a
+    crashed run's folder is free for resume=true.
+    """
+    run_dir.mkdir(parents=True, exist_ok=True)
+    lock = open(run_dir / "run.lock", "w")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.close()
+        raise ValueError(f"run folder {run_dir} is in use by another running dexrl process: wait for it, or "
+                         "choose another run folder (e.g. hydra.run.dir=...)") from None
+    return lock
+
+
 class Experiment:
     def __init__(self, cfg: ExperimentConfig, run_dir: Path):
         validate(cfg)
+        if not cfg.algo.reads_demos():  # the demos group's default is irrelevant: record that there were none
+            cfg = replace(cfg, demos=DemosConfig(name="none", source="none"))
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.checkpoint_dir = self.run_dir / "checkpoints"
         resume_from = latest_checkpoint(self.checkpoint_dir)
@@ -81,9 +102,17 @@ class Experiment:
         self.finished = self._finished_summary() if cfg.resume else None
         if self.finished is not None:
             return  # nothing left to do: run() returns the saved summary
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self._lock = claim_run_folder(self.run_dir)
+        try:
+            self._build(resume_from)
+        except BaseException:
+            self._lock.close()
+            raise
+
+    def _build(self, resume_from: Optional[Path]) -> None:
+        cfg = self.cfg
         torch.set_num_threads(cfg.torch_threads)
-        self.update_threads = cfg.threads or os.cpu_count() or 1
+        self.update_threads = cfg.threads or len(os.sched_getaffinity(0))  # the cores this process may use
         # the value net's weight decay drives weights into denormals, which make CPU matmuls ~100x slower
         torch.set_flush_denormal(True)
         torch.manual_seed(cfg.seed)
@@ -110,9 +139,11 @@ class Experiment:
     def _check_same_run(self) -> None:
         """A resumed run must be the same run: only its length and display may change."""
         saved = json.loads((self.run_dir / "config.json").read_text())
-        if isinstance(saved.get("demos"), dict):  # saved before demos.name existed
-            saved["demos"]["name"] = saved_demos_name(saved["demos"])
         now = json.loads(json.dumps(asdict(self.cfg)))
+        if not self.cfg.algo.reads_demos():  # saved before runs without demos recorded none
+            saved["demos"] = now["demos"]
+        elif isinstance(saved.get("demos"), dict):  # saved before demos.name existed
+            saved["demos"]["name"] = saved_demos_name(saved["demos"])
         free = RESUMABLE_CHANGES
         changed = sorted(k for k in set(saved) | set(now) if k not in free and saved.get(k) != now.get(k))
         if changed:
@@ -132,7 +163,7 @@ class Experiment:
 
     def _load_demos(self) -> Optional[list[dict]]:
         cfg = self.cfg
-        if not needs_demos(cfg.algo):
+        if not cfg.algo.reads_demos():
             return None
         if cfg.demos.source == "none" or not cfg.demos.path:
             raise ValueError(f"algo {cfg.algo.name} needs demonstrations: set demos (e.g. demos=human) or demos.path")
@@ -234,4 +265,5 @@ class Experiment:
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
         self.log.close()
         self.sampler.shutdown()
+        self._lock.close()
         return summary

@@ -12,7 +12,7 @@ from typing import Optional, Union
 
 import yaml
 
-from ..config import saved_demos_name
+from ..config import recorded_demos_name
 from .scalars import read_scalars
 
 CURVES = ("train/success_rate", "train/return", "eval/success_rate", "eval/return")
@@ -150,6 +150,6 @@ def read_run(path: Path) -> Union[Run, Skipped]:
     env_steps, dropped = read_scalars(scalars / "env_steps.csv")
     if dropped:
         warnings.append(f"env_steps.csv: {dropped} malformed line(s) ignored")
-    demos = saved_demos_name(_get(config or {}, "demos") or {})
+    demos = recorded_demos_name(config or {})
     return Run(path=path, **identity, demos=demos, config=config or {}, summary=summary, curves=curves,
                env_steps=env_steps, updated=_updated(path), videos=sorted(path.rglob("*.mp4")), warnings=warnings)

@@ -13,6 +13,7 @@ import math
 import statistics
 from dataclasses import dataclass, field
 
+from ..config import PAPER_DEMOS
 from .runs import Run
 
 STEP_SECONDS = 0.01
@@ -27,7 +28,6 @@ PAPER_N = {
     ("pen", "dapg", "sparse"): 30, ("pen", "npg", "shaped"): 864, ("pen", "npg", "sparse"): 2900,
 }
 REWARD_LABELS = {"sparse": "sp", "shaped": "sh"}
-PAPER_DEMOS = ("human", "none")  # demos.name of the paper's runs: its human demonstrations, or none
 CSV_COLUMNS = ("task", "algo", "reward", "demos", "seeds", "in_progress", "n_median", "n_min", "n_max", "n_per_seed",
                "hours_median", "n_eval_median", "final_success_mean", "paper_n")
 
@@ -123,7 +123,7 @@ def to_markdown(rows: list[Row]) -> str:
     methods = sorted({(algo_order.get(r.algo, len(algo_order)), r.algo, r.reward, not r.paper_demos, r.demos, r.method)
                       for r in rows})  # the paper's demos first
     tasks = list(dict.fromkeys(r.task for r in rows))
-    cell = {(r.task, r.method): r for r in rows}
+    cell = {(r.task, r.algo, r.reward, r.demos): r for r in rows}  # not by label: two runs' labels may coincide
     lines = ["# Table I: iterations N to 90 % success and robot hours", "",
              "N: median over seeds (min–max) of the first iteration whose sampled trajectories succeed at least "
              "90 % of the time; ∞: never. Hours: N × trajectories × horizon × 0.01 s / 3600.", ""]
@@ -131,8 +131,8 @@ def to_markdown(rows: list[Row]) -> str:
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for task in tasks:
         cells = [task]
-        for *_, method in methods:
-            r = cell.get((task, method))
+        for _, algo, reward, _, demos, _ in methods:
+            r = cell.get((task, algo, reward, demos))
             cells += [n_cell(r), fmt(median(r.hours), 2)] if r else ["–", "–"]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "| Task | Method | Seeds | N per seed | N (mean policy) | Final success | In progress | Paper N |",
