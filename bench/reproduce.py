@@ -24,8 +24,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from dexrl.config import run_name
 from dexrl.report.scalars import read_scalars
-from dexrl.report.table import PAPER_DEMOS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -43,8 +43,7 @@ EXPERIMENTS = {
 
 
 def run_dir(out: Path, task: str, algo: str, reward: str, demos: str, seed: int) -> Path:
-    suffix = "" if demos in PAPER_DEMOS else f"-{demos}demos"
-    return out / f"{task}-{algo}-{reward}{suffix}" / f"seed{seed}"
+    return out / run_name(task, algo, reward, demos) / f"seed{seed}"
 
 
 def train(task: str, algo: str, reward: str, demos: str, seed: int, iterations: int, out: Path,

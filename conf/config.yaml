@@ -19,11 +19,11 @@ checkpoint_every: 5
 resume: false
 wandb: true
 
-hydra:
+hydra:  # run folders <task>-<algo>-<reward>[-<demos>demos]/seed<k>: -expertdemos etc. unless the paper's demos
   run:
-    dir: outputs/runs/${task.name}-${algo.name}-${reward.type}/seed${seed}
+    dir: outputs/runs/${dexrl.run_name:${task.name},${algo.name},${reward.type},${demos.name}}/seed${seed}
   sweep:
     dir: outputs/runs
-    subdir: ${task.name}-${algo.name}-${reward.type}/seed${seed}
+    subdir: ${dexrl.run_name:${task.name},${algo.name},${reward.type},${demos.name}}/seed${seed}
   job:
     chdir: false

@@ -69,6 +69,17 @@ def test_resume_skips_a_finished_run_and_extends_a_shorter_one(tmp_path):
         Experiment(OmegaConf.to_object(composed(*TINY, "iterations=2", "resume=true", "seed=1")), run)
 
 
+@pytest.mark.parametrize("overrides,folder", [
+    (["task=pen", "algo=dapg", "reward=sparse", "seed=2"], "pen-dapg-sparse/seed2"),
+    (["task=pen", "algo=dapg", "reward=sparse", "demos=expert"], "pen-dapg-sparse-expertdemos/seed0"),
+    (["algo=npg", "demos=none"], "door-npg-shaped/seed0"),
+])
+def test_run_folders_keep_runs_on_different_demos_apart(overrides, folder):
+    cfg = composed(*overrides, hydra=True)
+    assert cfg.hydra.run.dir == f"outputs/runs/{folder}"
+    assert cfg.hydra.sweep.subdir == folder
+
+
 def test_joblib_sweep_keeps_the_others_results_when_a_job_fails_and_a_rerun_skips_them(tmp_path):
     """dapg fails at start (no demo file); npg, in parallel, finishes. The rerun skips npg."""
     args = ["task=door", "algo=npg,dapg", "demos.path=/nowhere/demos.pickle", *BUDGET]

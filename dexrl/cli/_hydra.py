@@ -14,7 +14,8 @@ from hydra.types import RunMode
 from omegaconf import MISSING, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from ..config import DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig
+from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig,
+                      run_name)
 
 CONF_DIR = Path(os.environ.get("DEXRL_CONF", Path(__file__).resolve().parents[2] / "conf"))
 
@@ -32,6 +33,7 @@ def threads_per_job(n_jobs: int) -> int:
 
 # at import, so that a sweep's worker processes, which import the entry point, know it too
 OmegaConf.register_new_resolver("dexrl.threads_per_job", threads_per_job, replace=True)
+OmegaConf.register_new_resolver("dexrl.run_name", run_name, replace=True)
 
 
 def _sweep_failure_file() -> Optional[Path]:
