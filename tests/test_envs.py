@@ -101,6 +101,18 @@ def test_episodes_do_not_depend_on_num_envs_or_threads():
     assert torch.equal(two["observation"], also["observation"])
 
 
+def test_the_samplers_first_episodes_start_where_a_fresh_envs_reset_does():
+    """The Collector resets the env when it is built; the sampler's first batch must not skip that draw,
+    so that a video of the evaluation's first episodes (a plain reset) films the episodes it scored."""
+    from dexrl.collectors import EpisodeSampler
+    from dexrl.policies import GaussianMLP, make_actor
+
+    env = make_env("door", 3, seed=7, threads=1)
+    batch = EpisodeSampler(env, make_actor(GaussianMLP(env.task.obs_dim, env.task.act_dim)), 3).sample()
+    fresh = make_env("door", 3, seed=7, threads=1).reset()
+    torch.testing.assert_close(batch["observation"][:, 0], fresh["observation"], rtol=0, atol=0)
+
+
 def test_partial_reset_keeps_the_others_running():
     env = make_env("pen", num_envs=4, seed=0)
     out = drive(env, random_actions(env, 230, seed=2))
@@ -153,6 +165,25 @@ def test_mass_and_size_variations():
         make_env("relocate", mass_scale=-1)
     with pytest.raises(ValueError, match="size_scale must be a number or"):
         make_env("relocate", size_scale="big")
+
+
+def test_a_resized_ball_starts_resting_on_the_table_and_a_resized_hammer_keeps_its_balance_point():
+    heights = {}
+    for scale in (0.7, 1.0, 1.3):
+        env = make_env("relocate", num_envs=1, seed=0, size_scale=scale, threads=1)
+        td = env.reset()
+        start = env.sim_model_data(0)[1].xpos[env.task.obj, 2]
+        for _ in range(30):  # no action: the ball should neither drop onto nor pop out of the table
+            td["action"] = torch.zeros(1, env.task.act_dim)
+            td = env.step(td)["next"]
+        heights[scale] = start, env.sim_model_data(0)[1].xpos[env.task.obj, 2]
+    for scale, (start, after) in heights.items():
+        assert start == pytest.approx(0.035 * scale, abs=1e-9)  # the centre one radius above the table
+        assert after - start == pytest.approx(heights[1.0][1] - heights[1.0][0], abs=3e-4)  # settles as at 1.0
+    hammer = make_env("hammer", num_envs=2, seed=0, size_scale=1.5, threads=1)
+    hammer.reset()
+    body = hammer.batch.model.body(hammer.task.object_body).id
+    np.testing.assert_allclose(hammer._fields["body_ipos"][:, body], 1.5 * hammer.batch.model.body_ipos[[body, body]])
 
 
 def test_nan_action_resets_only_that_simulation():

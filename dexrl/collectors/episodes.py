@@ -72,11 +72,13 @@ class EpisodeSampler:
             raise ValueError(f"episodes must be >= 1, got {episodes}")
         self.env, self.episodes = env, episodes
         self.rounds = math.ceil(episodes / env.num_envs)
+        fresh = env.rng_state()  # the Collector resets the env once when built, and its first batch again
         self.collector = Collector(
             env, policy, frames_per_batch=env.num_envs * env.horizon, total_frames=-1,
             reset_at_each_iter=True, exploration_type=exploration, track_traj_ids=False,
             auto_register_policy_transforms=False,
         )
+        env.set_rng_state(fresh)  # so the first batch starts from the env's first draw, as a plain reset would
         self._batches = iter(self.collector)
 
     @property

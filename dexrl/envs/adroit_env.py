@@ -29,7 +29,7 @@ from torchrl.envs import EnvBase
 
 from .model import load_model
 from .tasks import TASKS, SimArrays
-from .variations import ObjectScaling, Scale
+from .variations import FIELDS as SCALED_FIELDS, ObjectScaling, Scale
 
 FRAME_SKIP = 5
 REWARDS = ("shaped", "sparse")
@@ -69,13 +69,14 @@ class AdroitEnv(EnvBase):
         self.task_name, self.reward_type, self.num_envs = task, reward, num_envs
         model = load_model(task)
         self.task = TASKS[task](model)
-        self.scaling = ObjectScaling(model, self.task.object_body, mass_scale, size_scale)
+        self.scaling = ObjectScaling(model, self.task.object_body, mass_scale, size_scale,
+                                     self.task.object_rest_height)
         self.batch = Batch(model, num_envs, nthread=int(threads))
 
         self._sim = SimArrays(**{f: self.batch.bind(f) for f in SimArrays.__dataclass_fields__})
         self._ctrl, self._time = self.batch.bind("ctrl"), self.batch.bind("time")
-        fields = _RANDOMISED_FIELDS + (self.scaling_fields if self.scaling.active else ())
-        self._fields = {f: self.batch.expand(f) for f in fields}
+        fields = _RANDOMISED_FIELDS + (SCALED_FIELDS if self.scaling.active else ())
+        self._fields = {f: self.batch.expand(f) for f in dict.fromkeys(fields)}
         lo, hi = model.actuator_ctrlrange.T
         self._act_mid, self._act_rng = (lo + hi) / 2.0, (hi - lo) / 2.0
         self._draws = len(self.task.randomisation) + ObjectScaling.draws
@@ -86,9 +87,6 @@ class AdroitEnv(EnvBase):
         self._make_specs()
         self._rngs: list[np.random.Generator] = []
         self.set_seed(seed)
-
-    scaling_fields = ("body_mass", "body_inertia", "geom_size", "geom_pos", "geom_rbound", "geom_aabb",
-                      "site_pos", "site_size")
 
     @property
     def horizon(self) -> int:

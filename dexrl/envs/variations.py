@@ -2,8 +2,10 @@
 
 A scale is either fixed (a number) or a range (low, high) drawn uniformly per
 simulation at every reset. Mass scales the body's mass and inertia; size scales
-its geoms and sites about the body frame (and the inertia by size squared, as
-for a body of that shape).
+its geoms, sites and centre of mass about the body frame (and the inertia by
+size squared, as for a body of that shape). An object that rests on a surface
+(the task's object_rest_height: its body origin's height above that surface)
+is raised or lowered with its size, so that it still starts resting there.
 """
 
 from typing import Sequence, Union
@@ -12,7 +14,8 @@ import numpy as np
 
 Scale = Union[float, Sequence[float]]
 
-FIELDS = ("body_mass", "body_inertia", "geom_size", "geom_pos", "geom_rbound", "geom_aabb", "site_pos", "site_size")
+FIELDS = ("body_mass", "body_inertia", "body_ipos", "body_pos", "geom_size", "geom_pos", "geom_rbound", "geom_aabb",
+          "site_pos", "site_size")
 
 
 def parse_scale(name: str, value: Scale) -> tuple[float, float]:
@@ -34,8 +37,10 @@ class ObjectScaling:
 
     draws = 2
 
-    def __init__(self, model, body: str, mass_scale: Scale = 1.0, size_scale: Scale = 1.0):
+    def __init__(self, model, body: str, mass_scale: Scale = 1.0, size_scale: Scale = 1.0,
+                 rest_height: float = 0.0):
         self.body = model.body(body).id
+        self.rest_height = float(rest_height)
         self.geoms = np.flatnonzero(model.geom_bodyid == self.body)
         self.sites = np.flatnonzero(model.site_bodyid == self.body)
         self.mass_range = parse_scale("mass_scale", mass_scale)
@@ -54,6 +59,9 @@ class ObjectScaling:
         b, g, s = self.body, self.geoms, self.sites
         fields["body_mass"][ids, b] = self.base["body_mass"][b] * mass
         fields["body_inertia"][ids, b] = self.base["body_inertia"][b] * (mass * size**2)[:, None]
+        fields["body_ipos"][ids, b] = self.base["body_ipos"][b] * size[:, None]
+        if self.rest_height:  # after the task's randomisation of its x and y: only the height changes here
+            fields["body_pos"][ids, b, 2] = self.base["body_pos"][b, 2] + (size - 1.0) * self.rest_height
         for name, index in (("geom_size", g), ("geom_pos", g), ("geom_rbound", g), ("geom_aabb", g),
                             ("site_pos", s), ("site_size", s)):
             base = self.base[name][index]

@@ -43,6 +43,7 @@ class Task:
     obs_dim: ClassVar[int]
     act_dim: ClassVar[int]
     object_body: ClassVar[str]  # the manipulated object, for mass/size variations
+    object_rest_height: ClassVar[float] = 0.0  # its body origin's height above the surface it starts on (0: none)
     randomisation: ClassVar[tuple[tuple[str, str, int, float, float], ...]]
     # each entry: (model field, object name, component, low, high), drawn uniformly
     # at every reset; "body_quat" entries are Euler angles handled by the task

@@ -12,6 +12,7 @@ class Relocate(Task):
     obs_dim = 39
     act_dim = 30
     object_body = "Object"
+    object_rest_height = 0.035  # the ball's centre on the table: its radius
     randomisation = (
         ("body_pos", "Object", 0, -0.15, 0.15),
         ("body_pos", "Object", 1, -0.15, 0.3),
