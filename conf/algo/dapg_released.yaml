@@ -1,4 +1,4 @@
-# DAPG as the released hand_dapg/mjrl code runs it (ALGORITHMS.md): constant demo weight
+# DAPG as the released hand_dapg/mjrl code runs it (docs/algorithms.md): constant demo weight
 # lam0 lam1^k with lam0 = 0.01, BC by MSE on the mean with log-std set from the demo actions,
 # and a normalized step of 0.1 (the step rule is the same eq. 4 as the paper's)
 defaults:

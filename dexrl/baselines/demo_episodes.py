@@ -6,7 +6,7 @@ and next states that follow this env's dynamics. Replaying the recorded
 actions gives both; on door the replays match the recordings closely (25
 human demos: goal steps within one or two of the recorded observations' on
 every demo; the recordings' first ~30 steps start from an arm offset that the
-stored initial state lacks, see ALGORITHMS.md). Each demo runs to its own
+stored initial state lacks, see docs/results.md). Each demo runs to its own
 length, past the task's horizon, and ends done (truncated) at its last step or
 terminated where the task terminates (a dropped pen). Actions are clipped to
 [-1, 1], which is what the env applies anyway, so that they lie in the range
