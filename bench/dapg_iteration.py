@@ -3,10 +3,12 @@
 For each of --iterations DAPG iterations on door (200 episodes, the paper's
 setting) this times (1) the whole iteration: sampling through torchrl's
 Collector with the stochastic policy, the NPG/DAPG update and the value fit;
-(2) the same episodes simulated again with nothing else: the env's own
-mujoco.batch.Batch is reset to the episodes' initial states (the randomised
-model fields of that batch are still in place) and stepped with the recorded
-controls, frame skip 5, with no policy, no observations, no TensorDicts.
+(2) the same number of episodes simulated again with nothing else: the env's
+own mujoco.batch.Batch is reset to the model's initial state and stepped with
+the recorded controls, frame skip 5, with no policy, no observations, no
+TensorDicts. Its randomised model fields (door positions) are those the
+Collector drew when the last step ended the episodes, not the episodes' own:
+the same kind of episode, for timing, not a replay.
 The ratio (1)/(2) is the overhead of everything dexrl adds; the target is 1.3.
 
     python bench/dapg_iteration.py --iterations 5 [--demos PATH] [--threads 0]
@@ -28,7 +30,7 @@ from dexrl.experiment import Experiment
 
 
 def pure_simulation_seconds(env, actions: np.ndarray) -> float:
-    """Re-simulate the last batch's episodes from their initial states with the recorded actions."""
+    """Simulate the last batch's recorded actions from the initial state (timing, not a replay)."""
     batch = env.batch
     ctrl = batch.bind("ctrl")
     controls = env._act_mid + np.clip(actions, -1.0, 1.0) * env._act_rng  # (T, N, nu)

@@ -72,6 +72,8 @@ def test_bad_config_is_refused_at_start(tmp_path):
     missing = run_cli("demos.path=/nowhere/demos.pickle", out)
     assert missing.returncode == 2 and "demo file /nowhere/demos.pickle does not exist" in missing.stderr
     assert not (tmp_path / "run" / "checkpoints").exists()
+    debug = run_cli("algo.step_size=-1", out, env={**os.environ, "DEXRL_DEBUG": "1"})
+    assert debug.returncode != 0 and "Traceback" in debug.stderr and "ValueError: algo.step_size" in debug.stderr
 
 
 @needs_shared

@@ -66,9 +66,9 @@ def friendly_errors(prog: str):
                     failure.write_text(f"{message}\n\n{traceback.format_exc()}")
                     print(f"{prog}: error in {failure.parent}: {message}", file=sys.stderr)
                     raise
-                if not isinstance(e, USER_ERRORS):
+                if not isinstance(e, USER_ERRORS) or os.environ.get("DEXRL_DEBUG"):
                     raise
-                print(f"{prog}: error: {message}", file=sys.stderr)
+                print(f"{prog}: error: {message} (DEXRL_DEBUG=1 shows the traceback)", file=sys.stderr)
                 sys.exit(2)
 
         return run
