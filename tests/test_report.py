@@ -11,7 +11,7 @@ import pytest
 from PIL import Image
 
 from dexrl.report import write_report
-from dexrl.report.curves import band
+from dexrl.report.curves import band, bands_by_task
 from dexrl.report.grid import write_grid
 from dexrl.report.runs import read_run
 
@@ -153,6 +153,16 @@ def test_curves_are_the_mean_and_spread_over_seeds(sweep):
     evals = band(runs, "eval/success_rate")  # seed 2 logged iteration 0 only
     np.testing.assert_allclose(evals.x, [0, 1, 2])
     np.testing.assert_allclose(evals.mean, [0.0, 0.4, 0.95])
+
+
+def test_curves_of_two_methods_with_one_label_are_both_kept(tmp_path):
+    """DAPG on the paper's demos and a DAPG variant that reads none share the label "DAPG (sp)"."""
+    runs = [read_run(write_run(tmp_path, "door", "dapg", "sparse", 0, train=[0.5])),
+            read_run(write_run(tmp_path, "door", "dapg", "sparse", 0, train=[0.1], demos="none",
+                               algo_config=[("bc_epochs", 0), ("lam0", 0.0)]))]
+    bands = bands_by_task(runs, "train/success_rate", "iterations")["door"]
+    assert {k: b.mean.tolist() for k, b in bands.items()} == {("dapg", "sparse", "human"): [0.5],
+                                                              ("dapg", "sparse", "none"): [0.1]}
 
 
 def test_pngs_are_real_images_of_one_panel_per_task(report):

@@ -6,7 +6,6 @@ from typing import Optional
 import numpy as np
 
 from .runs import Run
-from .table import method_label
 
 
 @dataclass
@@ -41,8 +40,8 @@ def band(runs: list[Run], curve: str, x: str = "iterations") -> Optional[Band]:
                 np.array([min(values[i]) for i in its]), np.array([max(values[i]) for i in its]), logged)
 
 
-def bands_by_task(runs: list[Run], curve: str, x: str) -> dict[str, dict[str, Band]]:
-    """{task: {method label: Band}} for the runs that logged curve."""
+def bands_by_task(runs: list[Run], curve: str, x: str) -> dict[str, dict[tuple, Band]]:
+    """{task: {(algo, reward, demos): Band}} for the runs that logged curve (not by label: labels may coincide)."""
     groups: dict[tuple, list[Run]] = {}
     for run in runs:
         groups.setdefault(run.key, []).append(run)
@@ -50,5 +49,5 @@ def bands_by_task(runs: list[Run], curve: str, x: str) -> dict[str, dict[str, Ba
     for (task, algo, reward, demos), members in sorted(groups.items()):
         b = band(members, curve, x)
         if b is not None:
-            out.setdefault(task, {})[method_label(algo, reward, demos)] = b
+            out.setdefault(task, {})[algo, reward, demos] = b
     return out

@@ -10,7 +10,7 @@ from matplotlib.ticker import EngFormatter, MaxNLocator
 
 from .curves import bands_by_task
 from .runs import Run
-from .table import TASK_ORDER
+from .table import TASK_ORDER, method_label
 
 PANEL_INCHES = (4.5, 3.2)  # one task's panel
 DPI = 100
@@ -35,7 +35,7 @@ def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optiona
     for (_, policy), bands, row_axes in zip(ROWS, rows, axes):
         for task, ax in zip(tasks, row_axes):
             for method, b in bands.get(task, {}).items():
-                ax.plot(b.x, b.mean, color=colors[method], label=f"{method}, {b.seeds} seed(s)",
+                ax.plot(b.x, b.mean, color=colors[method], label=f"{method_label(*method)}, {b.seeds} seed(s)",
                         marker="o" if len(b.x) < 30 else None, markersize=3)
                 ax.fill_between(b.x, b.low, b.high, color=colors[method], alpha=0.2, linewidth=0)
             ax.set_title(f"{task}: {policy}")
