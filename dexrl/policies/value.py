@@ -58,6 +58,7 @@ class ValueFitter:
         epochs: int = 2,
     ) -> None:
         self.net = net
+        self._linears = list(net.mlp)[::2]  # Linear, ReLU, ..., Linear: once, not per minibatch
         self.batch_size = int(batch_size)
         self.epochs = int(epochs)
         # fused: one kernel per step for all parameters; the 64-sample steps are overhead-bound
@@ -96,7 +97,7 @@ class ValueFitter:
         The same gradients as autograd's (tests/test_losses.py), in about 60 % of the time:
         on minibatches of 64, autograd's per-node bookkeeping is most of a step's cost.
         """
-        linears = self.net.mlp[::2]  # Linear, ReLU, ..., Linear
+        linears = self._linears
         inputs = [x]  # each layer's input: x, then the ReLU outputs
         for layer in linears[:-1]:
             inputs.append(torch.addmm(layer.bias, inputs[-1], layer.weight.t()).clamp_(min=0.0))
