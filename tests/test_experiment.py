@@ -16,7 +16,7 @@ from shared_data import DOOR_DEMOS, needs_shared
 
 from dexrl.cli._hydra import CONF_DIR, register_configs
 from dexrl.algorithms import AGENTS
-from dexrl.config import recorded_demos_name
+from dexrl.config import ALGO_CONFIGS, recorded_demos_name
 from dexrl.experiment import Experiment, ExperimentConfig
 from dexrl.experiment.experiment import claim_run_folder, first_iteration_reaching, validate
 
@@ -40,6 +40,11 @@ def test_every_config_composes_into_typed_objects(task, algo, reward):
     validate(cfg)
     assert cfg.task.name == task and cfg.algo.name == algo and cfg.reward.type == reward
     assert type(cfg.algo) in AGENTS  # a typed config that names its algorithm
+
+
+def test_the_reports_algorithm_families_are_the_agents():
+    """config.ALGO_CONFIGS (what the report reads saved configs as) lists the families AGENTS trains."""
+    assert set(ALGO_CONFIGS) == set(AGENTS)
 
 
 def test_defaults():
