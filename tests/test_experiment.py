@@ -16,6 +16,7 @@ from shared_data import DOOR_DEMOS, needs_shared
 
 from dexrl.cli._hydra import CONF_DIR, register_configs
 from dexrl.algorithms import AGENTS
+from dexrl.collectors.episodes import EpisodeStats
 from dexrl.config import ALGO_CONFIGS, recorded_demos_name
 from dexrl.experiment import Experiment, ExperimentConfig
 from dexrl.experiment.experiment import claim_run_folder, first_iteration_reaching, validate
@@ -171,6 +172,20 @@ def test_iterations_to_90_counts_rl_iterations_only():
     assert first_iteration_reaching(history, "train/success_rate") == 2
     assert first_iteration_reaching(history, "eval/success_rate") == 3
     assert first_iteration_reaching(history[:2], "train/success_rate") is None
+
+
+def test_exactly_90_percent_counts_as_reaching_90():
+    def stats(successes: int) -> EpisodeStats:
+        success = torch.arange(200) < successes
+        return EpisodeStats(success, torch.zeros(200), torch.full((200,), 200), success.long())
+
+    assert stats(180).success_rate == 0.9  # not float32's 0.89999998
+    rows = [{"iteration": 1, "train/success_rate": stats(179).success_rate},
+            {"iteration": 2, "train/success_rate": float(torch.tensor(0.9))},  # a float32 record of an older run
+            {"iteration": 3, "train/success_rate": stats(180).success_rate}]
+    assert first_iteration_reaching(rows, "train/success_rate") == 2
+    assert first_iteration_reaching(rows[2:], "train/success_rate") == 3
+    assert first_iteration_reaching(rows[:1], "train/success_rate") is None
 
 
 @needs_shared

@@ -30,7 +30,8 @@ class EpisodeStats:
 
     @property
     def success_rate(self) -> float:
-        return self.success.float().mean().item()
+        # an exact fraction: float32's 180/200 is 0.89999998, which would miss the 0.9 goal
+        return int(self.success.sum()) / self.success.numel()
 
     @property
     def mean_return(self) -> float:

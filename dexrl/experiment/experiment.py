@@ -39,9 +39,13 @@ RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress", "threads"})  
 
 
 def first_iteration_reaching(history: list[dict], key: str, goal: float = SUCCESS_GOAL) -> Optional[int]:
-    """The first iteration >= 1 whose `key` is at least goal, or None."""
+    """The first iteration >= 1 whose `key` is at least goal, or None.
+
+    Within 1e-6 of the goal counts: histories logged before success rates were
+    exact fractions hold float32 values such as 0.89999998 for 180 of 200.
+    """
     for row in history:
-        if row["iteration"] >= 1 and key in row and row[key] >= goal:
+        if row["iteration"] >= 1 and key in row and row[key] >= goal - 1e-6:
             return row["iteration"]
     return None
 
