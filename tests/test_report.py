@@ -161,8 +161,30 @@ def test_curves_of_two_methods_with_one_label_are_both_kept(tmp_path):
             read_run(write_run(tmp_path, "door", "dapg", "sparse", 0, train=[0.1], demos="none",
                                algo_config=[("bc_epochs", 0), ("lam0", 0.0)]))]
     bands = bands_by_task(runs, "train/success_rate", "iterations")["door"]
-    assert {k: b.mean.tolist() for k, b in bands.items()} == {("dapg", "sparse", "human"): [0.5],
-                                                              ("dapg", "sparse", "none"): [0.1]}
+    assert {k: b.mean.tolist() for k, b in bands.items()} == {("dapg", "sparse", "human", ""): [0.5],
+                                                              ("dapg", "sparse", "none", ""): [0.1]}
+
+
+def test_runs_that_differ_in_a_setting_are_separate_methods_named_by_it(tmp_path):
+    """Two step sizes of one algorithm config are two rows (and curves), each labelled by its setting;
+    a setting all runs share, or one an older run's config lacks, does not split them."""
+    def run(folder, seed, n, step, **extra):
+        write_run(tmp_path / folder, "door", "dapg_released", "shaped", seed, n=n, train=[0.5],
+                  algo_config=[("lam0", 0.01), *([("step_size", step)] if step else []), *extra.items()])
+
+    run("delta0.1", 0, 74, 0.1, bc_loss="mse")
+    run("delta0.1", 1, 66, 0.1, bc_loss="mse")
+    run("delta0.2", 0, 41, 0.2, bc_loss="mse")
+    run("older", 0, 70, None)  # no step_size, no bc_loss in its config
+    report = write_report([tmp_path], tmp_path / "report")
+    rows = {r["variant"]: r for r in csv.DictReader(open(tmp_path / "report" / "table1.csv"))}
+    assert {v: (r["seeds"], r["n_per_seed"]) for v, r in rows.items()} == {
+        "algo.step_size=0.1": ("2", "74.0 66.0"), "algo.step_size=0.2": ("1", "41.0"), "": ("1", "70.0")}
+    md = (tmp_path / "report" / "table1.md").read_text()
+    assert "| door | DAPG-released (sh, algo.step_size=0.2) | 1 | 0: 41 |" in md
+    assert "| door | DAPG-released (sh, algo.step_size=0.1) | 2 | 0: 74, 1: 66 |" in md
+    bands = bands_by_task(report.runs, "train/success_rate", "iterations")["door"]
+    assert sorted(k[-1] for k in bands) == ["", "algo.step_size=0.1", "algo.step_size=0.2"]
 
 
 def test_pngs_are_real_images_of_one_panel_per_task(report):

@@ -41,13 +41,14 @@ def band(runs: list[Run], curve: str, x: str = "iterations") -> Optional[Band]:
 
 
 def bands_by_task(runs: list[Run], curve: str, x: str) -> dict[str, dict[tuple, Band]]:
-    """{task: {(algo, reward, demos): Band}} for the runs that logged curve (not by label: labels may coincide)."""
+    """{task: {(algo, reward, demos, variant): Band}} for the runs that logged curve (not by label: labels may
+    coincide)."""
     groups: dict[tuple, list[Run]] = {}
     for run in runs:
         groups.setdefault(run.key, []).append(run)
-    out: dict[str, dict[str, Band]] = {}
-    for (task, algo, reward, demos), members in sorted(groups.items()):
+    out: dict[str, dict[tuple, Band]] = {}
+    for (task, *method), members in sorted(groups.items()):
         b = band(members, curve, x)
         if b is not None:
-            out.setdefault(task, {})[algo, reward, demos] = b
+            out.setdefault(task, {})[tuple(method)] = b
     return out

@@ -3,6 +3,10 @@
     finished     summary.json, written when the run ends
     in progress  no summary.json yet: the metrics so far
     skipped      a broken summary.json, no readable config, or a failed sweep job (error.txt)
+
+Runs of one task, algorithm, reward and demos that differ in a setting which
+changes what they learn (say algo.step_size=0.1 and 0.2) are different
+methods: `label_variants` names each by those settings.
 """
 
 import json
@@ -19,6 +23,9 @@ CURVES = ("train/success_rate", "train/return", "eval/success_rate", "eval/retur
 SUMMARY_NUMBERS = ("iterations", "trajectories_per_iter", "horizon")  # integers >= 0 the report needs
 FAILURE_FILE = "error.txt"  # what a failed sweep job leaves in its folder (dexrl.cli._hydra)
 CONFIG_FILES = ("config.json", ".hydra/config.yaml")
+VARIANT_SECTIONS = ("task", "algo", "reward")  # a run's settings whose differences make another method
+VARIANT_TOP = ("trajectories_per_iter",)
+IDENTITY = ("task.name", "algo.name", "reward.type")  # already in the key
 
 
 @dataclass
@@ -42,14 +49,27 @@ class Run:
     updated: float  # when a file of the run was last written (seconds since the epoch)
     videos: list[Path] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    variant: str = ""  # "algo.step_size=0.2": how it differs from runs of the same method (label_variants)
 
     @property
     def finished(self) -> bool:
         return self.summary is not None
 
     @property
-    def key(self) -> tuple[str, str, str, str]:
+    def method(self) -> tuple[str, str, str, str]:
         return self.task, self.algo, self.reward, self.demos
+
+    @property
+    def key(self) -> tuple[str, str, str, str, str]:
+        return (*self.method, self.variant)
+
+    def settings(self) -> dict[str, str]:
+        """{"algo.step_size": "0.2", ...}: the settings that change what the run learns, as text."""
+        flat = {k: self.config[k] for k in VARIANT_TOP if k in self.config}
+        for section in VARIANT_SECTIONS:
+            for k, v in (self.config.get(section) or {}).items():
+                flat[f"{section}.{k}"] = v
+        return {k: v if isinstance(v, str) else json.dumps(v) for k, v in flat.items() if k not in IDENTITY}
 
     @property
     def iterations_done(self) -> int:
@@ -62,6 +82,24 @@ class Run:
             return self.summary["iterations"]
         rl = _get(self.config, "algo.rl")
         return 0 if rl is False else _get(self.config, "iterations")
+
+
+def label_variants(runs: list[Run]) -> None:
+    """Set each run's variant: its values of the settings that differ between runs of its method.
+
+    A setting a run's config lacks (one written before the setting existed) is left out of its label."""
+    groups: dict[tuple, list[Run]] = {}
+    for run in runs:
+        groups.setdefault(run.method, []).append(run)
+    for members in groups.values():
+        settings = [run.settings() for run in members]
+        values: dict[str, set[str]] = {}
+        for s in settings:
+            for k, v in s.items():
+                values.setdefault(k, set()).add(v)
+        varying = sorted(k for k, vs in values.items() if len(vs) > 1)
+        for run, s in zip(members, settings):
+            run.variant = ", ".join(f"{k}={s[k]}" for k in varying if k in s)
 
 
 def _get(tree: dict, dotted: str):

@@ -28,13 +28,14 @@ PAPER_N = {
     ("pen", "dapg", "sparse"): 30, ("pen", "npg", "shaped"): 864, ("pen", "npg", "sparse"): 2900,
 }
 REWARD_LABELS = {"sparse": "sp", "shaped": "sh"}
-CSV_COLUMNS = ("task", "algo", "reward", "demos", "seeds", "in_progress", "n_median", "n_min", "n_max", "n_per_seed",
+CSV_COLUMNS = ("task", "algo", "reward", "demos", "variant", "seeds", "in_progress", "n_median", "n_min", "n_max", "n_per_seed",
                "hours_median", "n_eval_median", "final_success_mean", "paper_n")
 
 
-def method_label(algo: str, reward: str, demos: str = "human") -> str:
-    """The paper's names: "DAPG (sp)", "NPG (sh)"; "DAPG (sp, expert demos)" for demos other than the paper's."""
-    extra = "" if demos in PAPER_DEMOS else f", {demos} demos"
+def method_label(algo: str, reward: str, demos: str = "human", variant: str = "") -> str:
+    """The paper's names: "DAPG (sp)", "NPG (sh)"; "DAPG (sp, expert demos)" for demos other than the paper's;
+    "DAPG (sh, algo.step_size=0.2)" for a variant (runs.label_variants)."""
+    extra = ("" if demos in PAPER_DEMOS else f", {demos} demos") + (f", {variant}" if variant else "")
     return f"{ALGO_LABELS.get(algo, algo)} ({REWARD_LABELS.get(reward, reward)}{extra})"
 
 
@@ -57,6 +58,7 @@ class Row:
     algo: str
     reward: str
     demos: str
+    variant: str = ""
     seeds: list[int] = field(default_factory=list)  # finished runs
     n: list[float] = field(default_factory=list)  # per seed, inf: never
     n_eval: list[float] = field(default_factory=list)  # the same for the mean-policy evaluations
@@ -66,7 +68,7 @@ class Row:
 
     @property
     def method(self) -> str:
-        return method_label(self.algo, self.reward, self.demos)
+        return method_label(self.algo, self.reward, self.demos, self.variant)
 
     @property
     def paper_demos(self) -> bool:
@@ -82,7 +84,7 @@ class Row:
 
 
 def table_rows(runs: list[Run]) -> list[Row]:
-    """One row per task x algo x reward, in the paper's task order."""
+    """One row per task x algo x reward x demos (x variant), in the paper's task order."""
     rows: dict[tuple, Row] = {}
     for run in sorted(runs, key=lambda r: r.seed):
         row = rows.setdefault(run.key, Row(*run.key))
@@ -98,7 +100,7 @@ def table_rows(runs: list[Run]) -> list[Row]:
             row.final_success.append(float(s["final_success_rate"]))
     order = {t: i for i, t in enumerate(TASK_ORDER)}
     return sorted(rows.values(),
-                  key=lambda r: (order.get(r.task, len(order)), r.task, r.algo, r.reward, not r.paper_demos, r.demos))
+                  key=lambda r: (order.get(r.task, len(order)), r.task, r.algo, r.reward, not r.paper_demos, r.demos, r.variant))
 
 
 def fmt(x: float, digits: int = 0) -> str:
@@ -120,10 +122,10 @@ def n_cell(row: Row) -> str:
 
 def to_markdown(rows: list[Row]) -> str:
     algo_order = {a: i for i, a in enumerate(ALGO_LABELS)}
-    methods = sorted({(algo_order.get(r.algo, len(algo_order)), r.algo, r.reward, not r.paper_demos, r.demos, r.method)
-                      for r in rows})  # the paper's demos first
+    methods = sorted({(algo_order.get(r.algo, len(algo_order)), r.algo, r.reward, not r.paper_demos, r.demos,
+                       r.variant, r.method) for r in rows})  # the paper's demos first
     tasks = list(dict.fromkeys(r.task for r in rows))
-    cell = {(r.task, r.algo, r.reward, r.demos): r for r in rows}  # not by label: two runs' labels may coincide
+    cell = {(r.task, r.algo, r.reward, r.demos, r.variant): r for r in rows}  # not by label: labels may coincide
     lines = ["# Table I: iterations N to 90 % success and robot hours", "",
              "N: median over seeds (min–max) of the first iteration whose sampled trajectories succeed at least "
              "90 % of the time; ∞: never. Hours: N × trajectories × horizon × 0.01 s / 3600.", ""]
@@ -131,8 +133,8 @@ def to_markdown(rows: list[Row]) -> str:
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for task in tasks:
         cells = [task]
-        for _, algo, reward, _, demos, _ in methods:
-            r = cell.get((task, algo, reward, demos))
+        for _, algo, reward, _, demos, variant, _ in methods:
+            r = cell.get((task, algo, reward, demos, variant))
             cells += [n_cell(r), fmt(median(r.hours), 2)] if r else ["–", "–"]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "| Task | Method | Seeds | N per seed | N (mean policy) | Final success | In progress | Paper N |",
@@ -156,7 +158,7 @@ def to_csv(rows: list[Row]) -> str:
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
     for r in rows:
-        writer.writerow([r.task, r.algo, r.reward, r.demos, len(r.seeds), r.in_progress, num(median(r.n)),
+        writer.writerow([r.task, r.algo, r.reward, r.demos, r.variant, len(r.seeds), r.in_progress, num(median(r.n)),
                          num(min(r.n, default=math.nan)), num(max(r.n, default=math.nan)),
                          " ".join(num(n) for n in r.n), num(median(r.hours)), num(median(r.n_eval)),
                          num(statistics.fmean(r.final_success)) if r.final_success else "", num(r.paper_n)])
