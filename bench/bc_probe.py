@@ -7,7 +7,7 @@ reward, DAPG's RL term has no signal until some sampled episode reaches the
 goal, so this is the first thing to know about a sparse run. --demos probes
 another demo file of the task, e.g. expert demos from `dexrl-demos generate`.
 
-    python bench/bc_probe.py [--demos PATH] [--task door]
+    python bench/bc_probe.py [--demos PATH] [--task door] [--epochs 5 30] [--subsets all successful]
 """
 
 import argparse
@@ -31,6 +31,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--demos", default=str(DEMOS))
     parser.add_argument("--task", default="door")
+    parser.add_argument("--epochs", type=int, nargs="+", default=[5, 30])
+    parser.add_argument("--subsets", nargs="+", choices=["all", "successful"], default=["all", "successful"])
     args = parser.parse_args()
     torch.set_num_threads(1)
     demos = load_demos(args.demos, args.task)
@@ -39,9 +41,11 @@ def main() -> None:
     successful = [d for d, ok in zip(demos, replay.success) if ok]
     env = make_env(args.task, 100, seed=5, threads=1)
     obs_dim, act_dim = env.task.obs_dim, env.task.act_dim
-    for name, subset in (("all", demos), ("successful", successful)):
+    subsets = {"all": demos, "successful": successful}
+    for name in args.subsets:
+        subset = subsets[name]
         for loss in ("mse", "nll"):
-            for epochs in (5, 30):
+            for epochs in args.epochs:
                 torch.manual_seed(0)
                 obs = torch.tensor(np.concatenate([d["observations"] for d in subset]), dtype=torch.float32)
                 act = torch.tensor(np.concatenate([d["actions"] for d in subset]), dtype=torch.float32)
