@@ -166,8 +166,9 @@ def test_curves_of_two_methods_with_one_label_are_both_kept(tmp_path):
 
 
 def test_runs_that_differ_in_a_setting_are_separate_methods_named_by_it(tmp_path):
-    """Two step sizes of one algorithm config are two rows (and curves), each labelled by its setting;
-    a setting all runs share, or one an older run's config lacks, does not split them."""
+    """Two step sizes of one algorithm config are two rows (and curves), each labelled by its step size
+    alone (not by lam0 or bc_loss, which they share); an older run whose config lacks the setting is
+    labelled without it."""
     def run(folder, seed, n, step, **extra):
         write_run(tmp_path / folder, "door", "dapg_released", "shaped", seed, n=n, train=[0.5],
                   algo_config=[("lam0", 0.01), *([("step_size", step)] if step else []), *extra.items()])

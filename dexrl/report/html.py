@@ -73,7 +73,8 @@ def _run_row(run: Run) -> list[str]:
     config = escape(json.dumps(run.config, indent=1)) if run.config else "(no readable config)"
     notes = "".join(f'<div class="warning">{escape(w)}</div>' for w in run.warnings)
     videos = "".join(_video(v) for v in run.videos)
-    return [escape(method_label(run.algo, run.reward, run.demos, run.variant)), escape(run.task), escape(str(run.seed)), status,
+    label = method_label(run.algo, run.reward, run.demos, run.variant)
+    return [escape(label), escape(run.task), escape(str(run.seed)), status,
             f"{run.iterations_done} / {planned if planned is not None else '?'}", escape(n),
             _number(s.get("final_success_rate"), "{:.2f}"), _number(s.get("env_steps"), "{:,}"),
             _number(s.get("wall_time_s"), "{:.2f}", scale=1 / 3600),

@@ -56,12 +56,13 @@ class Run:
         return self.summary is not None
 
     @property
-    def method(self) -> tuple[str, str, str, str]:
+    def base_key(self) -> tuple[str, str, str, str]:
+        """Task, algo, reward, demos: runs sharing it are one method unless a setting tells them apart."""
         return self.task, self.algo, self.reward, self.demos
 
     @property
     def key(self) -> tuple[str, str, str, str, str]:
-        return (*self.method, self.variant)
+        return (*self.base_key, self.variant)
 
     def settings(self) -> dict[str, str]:
         """{"algo.step_size": "0.2", ...}: the settings that change what the run learns, as text."""
@@ -90,7 +91,7 @@ def label_variants(runs: list[Run]) -> None:
     A setting a run's config lacks (one written before the setting existed) is left out of its label."""
     groups: dict[tuple, list[Run]] = {}
     for run in runs:
-        groups.setdefault(run.method, []).append(run)
+        groups.setdefault(run.base_key, []).append(run)
     for members in groups.values():
         settings = [run.settings() for run in members]
         values: dict[str, set[str]] = {}

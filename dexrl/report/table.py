@@ -28,8 +28,8 @@ PAPER_N = {
     ("pen", "dapg", "sparse"): 30, ("pen", "npg", "shaped"): 864, ("pen", "npg", "sparse"): 2900,
 }
 REWARD_LABELS = {"sparse": "sp", "shaped": "sh"}
-CSV_COLUMNS = ("task", "algo", "reward", "demos", "variant", "seeds", "in_progress", "n_median", "n_min", "n_max", "n_per_seed",
-               "hours_median", "n_eval_median", "final_success_mean", "paper_n")
+CSV_COLUMNS = ("task", "algo", "reward", "demos", "variant", "seeds", "in_progress", "n_median", "n_min", "n_max",
+               "n_per_seed", "hours_median", "n_eval_median", "final_success_mean", "paper_n")
 
 
 def method_label(algo: str, reward: str, demos: str = "human", variant: str = "") -> str:
@@ -99,8 +99,8 @@ def table_rows(runs: list[Run]) -> list[Row]:
         if isinstance(s.get("final_success_rate"), (int, float)):
             row.final_success.append(float(s["final_success_rate"]))
     order = {t: i for i, t in enumerate(TASK_ORDER)}
-    return sorted(rows.values(),
-                  key=lambda r: (order.get(r.task, len(order)), r.task, r.algo, r.reward, not r.paper_demos, r.demos, r.variant))
+    return sorted(rows.values(), key=lambda r: (order.get(r.task, len(order)), r.task, r.algo, r.reward,
+                                                not r.paper_demos, r.demos, r.variant))
 
 
 def fmt(x: float, digits: int = 0) -> str:
@@ -158,8 +158,8 @@ def to_csv(rows: list[Row]) -> str:
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
     for r in rows:
-        writer.writerow([r.task, r.algo, r.reward, r.demos, r.variant, len(r.seeds), r.in_progress, num(median(r.n)),
-                         num(min(r.n, default=math.nan)), num(max(r.n, default=math.nan)),
+        writer.writerow([r.task, r.algo, r.reward, r.demos, r.variant, len(r.seeds), r.in_progress,
+                         num(median(r.n)), num(min(r.n, default=math.nan)), num(max(r.n, default=math.nan)),
                          " ".join(num(n) for n in r.n), num(median(r.hours)), num(median(r.n_eval)),
                          num(statistics.fmean(r.final_success)) if r.final_success else "", num(r.paper_n)])
     return buffer.getvalue()
