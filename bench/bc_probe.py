@@ -6,8 +6,12 @@ each policy's mean and sampled actions on 100 fresh episodes. With the sparse
 reward, DAPG's RL term has no signal until some sampled episode reaches the
 goal, so this is the first thing to know about a sparse run. --demos probes
 another demo file of the task, e.g. expert demos from `dexrl-demos generate`.
+--log-stds also samples each clone with its log-std set to each given value
+(--episodes episodes each) and counts the episodes with any goal step, i.e.
+with a non-zero sparse return: can wider exploration give the RL term a signal?
 
     python bench/bc_probe.py [--demos PATH] [--task door] [--epochs 5 30] [--subsets all successful]
+                             [--log-stds -1 0 --episodes 400]
 """
 
 import argparse
@@ -33,6 +37,8 @@ def main() -> None:
     parser.add_argument("--task", default="door")
     parser.add_argument("--epochs", type=int, nargs="+", default=[5, 30])
     parser.add_argument("--subsets", nargs="+", choices=["all", "successful"], default=["all", "successful"])
+    parser.add_argument("--log-stds", type=float, nargs="*", default=[])
+    parser.add_argument("--episodes", type=int, default=100)
     args = parser.parse_args()
     torch.set_num_threads(1)
     demos = load_demos(args.demos, args.task)
@@ -56,6 +62,14 @@ def main() -> None:
                 sampled = evaluate(env, make_actor(net), 100, stochastic=True).success_rate
                 print(f"{name} {loss} {epochs} mean {mean} sampled {sampled} "
                       f"log_std {net.log_std.mean().item():.2f}", flush=True)
+                for log_std in args.log_stds:
+                    with torch.no_grad():
+                        net.log_std.fill_(log_std)
+                    stats = evaluate(env, make_actor(net), args.episodes, stochastic=True)
+                    reached = (stats.goal_steps > 0).float().mean().item()
+                    print(f"  log_std {log_std:+.2f}: sampled success {stats.success_rate} "
+                          f"episodes with a goal step {reached:.4f} "
+                          f"max goal steps {int(stats.goal_steps.max())}", flush=True)
 
 
 if __name__ == "__main__":

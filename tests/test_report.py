@@ -135,6 +135,8 @@ def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
     (running,) = [r for r in result.runs if not r.finished]
     assert (running.task, running.seed, running.iterations_done, running.iterations_planned) == ("hammer", 3, 3, 100)
     assert running.warnings == ["train/success_rate.csv: 1 malformed line(s) ignored"]
+    hammer = bands_by_task(result.runs, "train/success_rate", "iterations")["hammer"]
+    assert hammer["npg", "sparse", "human", ""].label() == "3 seeds (1 running)"  # two finished, one running
     html = (out / "report.html").read_text()
     assert html.count('<span class="in-progress">in progress</span>') == 1
     for reason in reasons.values():
@@ -195,9 +197,11 @@ def test_pngs_are_real_images_of_one_panel_per_task(report):
                                       for x in ("iterations", "env_steps")} - {"return_vs_iterations.png",
                                                                                "return_vs_env_steps.png"}
     tasks = {"iterations": 3, "env_steps": 1}  # door, hammer, pen; only door's runs logged env steps
+    legend = {"iterations": 3, "env_steps": 1}  # door: DAPG human and expert demos, NPG; only one logged env steps
     for png in pngs:
-        with Image.open(png) as image:
-            assert image.format == "PNG" and image.size == (tasks[png.stem.split("_vs_")[1]] * 450, 2 * 320)
+        x = png.stem.split("_vs_")[1]
+        with Image.open(png) as image:  # two rows of 320 px panels, a 20 px line per legend entry plus one
+            assert image.format == "PNG" and image.size == (tasks[x] * 450, 2 * 320 + 20 * (legend[x] + 1))
             assert np.asarray(image.convert("L")).std() > 10
 
 

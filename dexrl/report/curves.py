@@ -15,6 +15,11 @@ class Band:
     low: np.ndarray
     high: np.ndarray
     seeds: int  # runs that logged the curve
+    running: int  # of those, runs still in progress (no summary.json yet)
+
+    def label(self) -> str:
+        running = f" ({self.running} running)" if self.running else ""
+        return f"{self.seeds} seed{'s' if self.seeds != 1 else ''}{running}"
 
 
 def band(runs: list[Run], curve: str, x: str = "iterations") -> Optional[Band]:
@@ -23,10 +28,11 @@ def band(runs: list[Run], curve: str, x: str = "iterations") -> Optional[Band]:
         raise ValueError(f"x must be iterations or env_steps, got {x!r}")
     values: dict[int, list[float]] = {}
     steps: dict[int, list[float]] = {}
-    logged = 0
+    logged = running = 0
     for run in runs:
         points = run.curves.get(curve, {})
         logged += bool(points)
+        running += bool(points) and not run.finished
         for iteration, value in points.items():
             if x == "env_steps" and iteration not in run.env_steps:
                 continue
@@ -37,7 +43,7 @@ def band(runs: list[Run], curve: str, x: str = "iterations") -> Optional[Band]:
     its = sorted(values)
     xs = its if x == "iterations" else [float(np.mean(steps[i])) for i in its]
     return Band(np.asarray(xs, float), np.array([np.mean(values[i]) for i in its]),
-                np.array([min(values[i]) for i in its]), np.array([max(values[i]) for i in its]), logged)
+                np.array([min(values[i]) for i in its]), np.array([max(values[i]) for i in its]), logged, running)
 
 
 def bands_by_task(runs: list[Run], curve: str, x: str) -> dict[str, dict[tuple, Band]]:

@@ -13,6 +13,7 @@ from .runs import Run
 from .table import TASK_ORDER, method_label
 
 PANEL_INCHES = (4.5, 3.2)  # one task's panel
+LEGEND_LINE_INCHES = 0.2  # per legend entry under the panels (plus one line of margin)
 DPI = 100
 ROWS = (("train", "sampled policy"), ("eval", "mean policy"))
 METRICS = {"success_rate": "success rate", "return": "return"}
@@ -30,13 +31,17 @@ def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optiona
         return None
     methods = sorted({m for bands in rows for by_method in bands.values() for m in by_method})
     colors = {m: f"C{i % 10}" for i, m in enumerate(methods)}
-    fig = Figure(figsize=(PANEL_INCHES[0] * len(tasks), PANEL_INCHES[1] * len(ROWS)), dpi=DPI, layout="constrained")
+    entries = max(len({m for bands in rows for m in bands.get(t, {})}) for t in tasks)
+    height = PANEL_INCHES[1] * len(ROWS) + LEGEND_LINE_INCHES * (entries + 1)
+    fig = Figure(figsize=(PANEL_INCHES[0] * len(tasks), height), dpi=DPI, layout="constrained")
     axes = fig.subplots(len(ROWS), len(tasks), squeeze=False)
+    legends: dict[str, dict[tuple, tuple]] = {t: {} for t in tasks}  # task: {method: (line, label)}
     for (_, policy), bands, row_axes in zip(ROWS, rows, axes):
         for task, ax in zip(tasks, row_axes):
             for method, b in bands.get(task, {}).items():
-                ax.plot(b.x, b.mean, color=colors[method], label=f"{method_label(*method)}, {b.seeds} seed(s)",
-                        marker="o" if len(b.x) < 30 else None, markersize=3)
+                (line,) = ax.plot(b.x, b.mean, color=colors[method],
+                                  marker="o" if len(b.x) < 30 else None, markersize=3)
+                legends[task].setdefault(method, (line, f"{method_label(*method)}, {b.label()}"))
                 ax.fill_between(b.x, b.low, b.high, color=colors[method], alpha=0.2, linewidth=0)
             ax.set_title(f"{task}: {policy}")
             ax.set_xlabel(AXES[x])
@@ -47,10 +52,11 @@ def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optiona
             if metric == "success_rate":
                 ax.set_ylim(-0.02, 1.02)
                 ax.axhline(0.9, color="grey", linestyle=":", linewidth=0.8)
-            if task in bands:
-                ax.legend(fontsize="small")
-            else:
+            if task not in bands:
                 ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes)
+    for task, ax in zip(tasks, axes[-1]):  # one legend per task, under its column, clear of the curves
+        lines, labels = zip(*legends[task].values()) if legends[task] else ((), ())
+        ax.legend(lines, labels, fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.22), frameon=False)
     fig.savefig(path, dpi=DPI)
     return path
 
