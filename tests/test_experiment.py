@@ -54,7 +54,7 @@ def test_defaults():
     assert (cfg.task.name, cfg.algo.name, cfg.reward.type) == ("door", "dapg_released", "shaped")
     assert cfg.trajectories_per_iter == 200 and cfg.eval.episodes == 100
     released = cfg.algo
-    assert (released.weighting, released.lam0, released.bc_loss, released.step_size) == ("constant", 0.01, "mse", 0.1)
+    assert (released.weighting, released.lam0, released.bc_loss, released.step_size) == ("constant", 0.01, "mse", 0.2)
     a = composed("algo=dapg").algo
     assert (a.lam0, a.lam1, a.weighting, a.step_size, a.gamma, a.gae_lambda) == (0.1, 0.95, "paper", 0.05, 0.995, 0.97)
     assert a.hidden_sizes == [32, 32] and a.min_log_std == -3.0 and a.bc_loss == "nll"
