@@ -35,6 +35,9 @@ EXPERIMENTS = {
     "door-dapg-shaped": ("door", [("dapg_released", "shaped", "human")], 50),
     # the paper's DAPG with the sparse reward (its Table I setting); paper: N = 42
     "door-dapg-sparse": ("door", [("dapg", "sparse", "human")], 50),
+    # the released code's DAPG with the sparse reward: its constant demo weight keeps cloning until the
+    # sampled episodes first open the door, then RL takes over (docs/results.md)
+    "door-dapg-sparse-released": ("door", [("dapg_released", "sparse", "human")], 150),
     # DDPG (shaped) and DDPGfD (sparse, human demos) for the budget of 50 DAPG iterations
     "door-ddpg": ("door", [("ddpg", "shaped", "none"), ("ddpgfd", "sparse", "human")], 50),
     # NPG from scratch, shaped reward; paper: N = 146
