@@ -55,7 +55,7 @@ def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optiona
             if task not in bands:
                 ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes)
     for task, ax in zip(tasks, axes[-1]):  # one legend per task, under its column, clear of the curves
-        lines, labels = zip(*legends[task].values()) if legends[task] else ((), ())
+        lines, labels = zip(*legends[task].values())  # every task listed has a curve in some row
         ax.legend(lines, labels, fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.22), frameon=False)
     fig.savefig(path, dpi=DPI)
     return path
