@@ -146,18 +146,20 @@ def test_zero_gradient_is_skipped(problem):
     assert torch.equal(step, torch.zeros_like(step))
 
 
-@pytest.mark.parametrize("residual_tol, rtol", [(0.0, 1e-9), (1e-10, 1e-4)])
-def test_gradient_scale_invariance(problem, residual_tol, rtol):
-    """c·g gives the same step. Exact when CG runs all its iterations; with
-    mjrl's absolute early stop (r·r < 1e-10) a small g can stop CG sooner."""
+@pytest.mark.parametrize("scale", [1e3, 1e-8])
+@pytest.mark.parametrize("residual_tol, rtol", [(0.0, 1e-9), (1e-10, 1e-9)])
+def test_gradient_scale_invariance(problem, scale, residual_tol, rtol):
+    """c·g gives the same step, also for a g far below CG's tolerance in absolute
+    terms (mjrl's absolute r·r < 1e-10 returns no step for g·g < 1e-10)."""
     pi, obs, objective, kl_fn, _ = problem
     g = flat_grad(objective(), pi.parameters()).detach()
     state = {k: v.clone() for k, v in pi.state_dict().items()}
     kw = dict(step_size=1e-2, residual_tol=residual_tol)
     step1, _ = take_step(pi, kl_fn, g, **kw)
     pi.load_state_dict(state)
-    step1000, _ = take_step(pi, kl_fn, 1000 * g, **kw)
-    torch.testing.assert_close(step1000, step1, atol=0, rtol=rtol)
+    step_scaled, info = take_step(pi, kl_fn, scale * g, **kw)
+    assert not info["skipped"]
+    torch.testing.assert_close(step_scaled, step1, atol=0, rtol=rtol)
 
 
 def test_works_in_float32():

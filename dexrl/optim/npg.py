@@ -30,17 +30,20 @@ def conjugate_gradient(
 ) -> Tensor:
     """Solve A x = b for symmetric positive-definite A given only x ↦ A x.
 
-    Starts from x₀ = 0 and stops early once r·r < ``residual_tol`` (an
-    absolute tolerance, as in mjrl's ``cg_solve``), so b = 0 returns zeros
-    without calling ``Avp``. A is never formed: for a policy it would be
-    n_params² entries.
+    Starts from x₀ = 0 and stops early once r·r <= ``residual_tol`` · b·b, so
+    b = 0 returns zeros without calling ``Avp``. The tolerance is relative, so
+    c·b gives c·x for any scale c: mjrl's ``cg_solve`` stops at an absolute
+    r·r < 1e-10, which returns x = 0 (no step at all) for any b with b·b < 1e-10,
+    e.g. DAPG's demo term alone once its weight λ0 λ1^k has decayed.
+    A is never formed: for a policy it would be n_params² entries.
     """
     x = torch.zeros_like(b)
     r = b.clone()  # residual b - A x, with x = 0
     p = r.clone()  # search direction
     rdotr = r @ r
+    stop = residual_tol * rdotr
     for _ in range(iters):
-        if rdotr < residual_tol:
+        if rdotr <= stop:
             break
         Ap = Avp(p)
         alpha = rdotr / (p @ Ap)
@@ -86,7 +89,7 @@ class NaturalGradient:
 
     Scale invariance: x is linear in g and α ∝ 1/sqrt(gᵀF⁻¹g), so replacing g
     by c·g (c > 0) leaves α x unchanged; only the direction of g matters
-    (up to CG's absolute early-stop tolerance).
+    (CG's early stop is relative to gᵀg for this reason).
 
     ``damping`` adds damping·v to every Fisher-vector product, keeping F
     positive definite when the sample Fisher is (near) singular.
