@@ -147,8 +147,8 @@ def test_zero_gradient_is_skipped(problem):
 
 
 @pytest.mark.parametrize("scale", [1e3, 1e-8])
-@pytest.mark.parametrize("residual_tol, rtol", [(0.0, 1e-9), (1e-10, 1e-9)])
-def test_gradient_scale_invariance(problem, scale, residual_tol, rtol):
+@pytest.mark.parametrize("residual_tol", [0.0, 1e-10])
+def test_gradient_scale_invariance(problem, scale, residual_tol):
     """c·g gives the same step, also for a g far below CG's tolerance in absolute
     terms (mjrl's absolute r·r < 1e-10 returns no step for g·g < 1e-10)."""
     pi, obs, objective, kl_fn, _ = problem
@@ -159,7 +159,7 @@ def test_gradient_scale_invariance(problem, scale, residual_tol, rtol):
     pi.load_state_dict(state)
     step_scaled, info = take_step(pi, kl_fn, scale * g, **kw)
     assert not info["skipped"]
-    torch.testing.assert_close(step_scaled, step1, atol=0, rtol=rtol)
+    torch.testing.assert_close(step_scaled, step1, atol=0, rtol=1e-9)
 
 
 def test_works_in_float32():
