@@ -232,3 +232,12 @@ def test_the_report_never_imports_the_training_code(sweep, tmp_path):
     p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == "[]"
+
+
+def test_eleven_methods_get_eleven_colours():
+    """Door's panel holds 11 methods; tab10 alone would give the 11th the 1st's colour."""
+    from dexrl.report.figures import method_colors
+
+    methods = [f"m{i}" for i in range(11)]
+    assert len(set(method_colors(methods).values())) == 11
+    assert len(set(method_colors(methods[:3]).values())) == 3

@@ -5,6 +5,7 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.figure import Figure
 from matplotlib.ticker import EngFormatter, MaxNLocator
 
@@ -20,6 +21,12 @@ METRICS = {"success_rate": "success rate", "return": "return"}
 AXES = {"iterations": "iteration", "env_steps": "env steps"}
 
 
+def method_colors(methods: list[str]) -> dict[str, tuple]:
+    """A distinct colour per method: tab10 up to 10 methods, tab20 up to 20 (beyond, they repeat)."""
+    palette = colormaps["tab10" if len(methods) <= 10 else "tab20"]
+    return {m: palette(i % palette.N) for i, m in enumerate(methods)}
+
+
 def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optional[Path]:
     """metric ("success_rate" or "return") against x ("iterations" or "env_steps"): a row for the
     sampled (train/) and one for the mean policy (eval/), a column per task; the mean over seeds
@@ -30,7 +37,7 @@ def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optiona
     if not tasks:
         return None
     methods = sorted({m for bands in rows for by_method in bands.values() for m in by_method})
-    colors = {m: f"C{i % 10}" for i, m in enumerate(methods)}
+    colors = method_colors(methods)
     entries = max(len({m for bands in rows for m in bands.get(t, {})}) for t in tasks)
     height = PANEL_INCHES[1] * len(ROWS) + LEGEND_LINE_INCHES * (entries + 1)
     fig = Figure(figsize=(PANEL_INCHES[0] * len(tasks), height), dpi=DPI, layout="constrained")
