@@ -12,6 +12,7 @@ from PIL import Image
 
 from dexrl.report import write_report
 from dexrl.report.curves import band, bands_by_task
+from dexrl.report.figures import method_colors
 from dexrl.report.grid import write_grid
 from dexrl.report.runs import read_run
 
@@ -236,8 +237,6 @@ def test_the_report_never_imports_the_training_code(sweep, tmp_path):
 
 def test_eleven_methods_get_eleven_colours():
     """Door's panel holds 11 methods; tab10 alone would give the 11th the 1st's colour."""
-    from dexrl.report.figures import method_colors
-
     methods = [f"m{i}" for i in range(11)]
     assert len(set(method_colors(methods).values())) == 11
     assert len(set(method_colors(methods[:3]).values())) == 3
