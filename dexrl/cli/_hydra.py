@@ -17,7 +17,18 @@ from omegaconf.errors import OmegaConfBaseException
 from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig,
                       run_name)
 
-CONF_DIR = Path(os.environ.get("DEXRL_CONF", Path(__file__).resolve().parents[2] / "conf"))
+
+
+def _conf_dir() -> Path:
+    """DEXRL_CONF if set; else dexrl/conf in an installed wheel, or conf/ at the root of a checkout."""
+    if "DEXRL_CONF" in os.environ:
+        return Path(os.environ["DEXRL_CONF"])
+    package = Path(__file__).resolve().parents[1]
+    installed = package / "conf"
+    return installed if installed.is_dir() else package.parent / "conf"
+
+
+CONF_DIR = _conf_dir()
 
 # errors a user can fix: bad input files, sizes, values
 USER_ERRORS = (ValueError, FileNotFoundError, TypeError, KeyError, OmegaConfBaseException)

@@ -1,0 +1,43 @@
+"""An installed (non-editable) dexrl holds every module and every Hydra config, and composes its main job."""
+
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("wheel")
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", str(ROOT),
+                    "-w", str(out)], check=True, capture_output=True)
+    (path,) = out.glob("dexrl-*.whl")
+    return path
+
+
+def test_wheel_holds_every_module_and_config(wheel):
+    names = set(zipfile.ZipFile(wheel).namelist())
+    modules = {p.relative_to(ROOT).as_posix() for p in (ROOT / "dexrl").rglob("*.py")}
+    configs = {"dexrl/conf/" + p.relative_to(ROOT / "conf").as_posix() for p in (ROOT / "conf").rglob("*.yaml")}
+    assert len(configs) > 20
+    assert modules - names == set(), "modules missing from the wheel (pyproject's packages list)"
+    assert configs - names == set(), "configs missing from the wheel"
+
+
+def test_installed_wheel_composes_the_main_job(wheel, tmp_path):
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    env = {k: v for k, v in os.environ.items() if k != "DEXRL_CONF"}
+    env["PYTHONPATH"] = str(site)
+    code = ("import sys, dexrl; print(dexrl.__file__); from dexrl.cli.train import main; "
+            "sys.argv = ['dexrl', '--cfg', 'job', 'task=pen']; main()")
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    first, rest = done.stdout.split("\n", 1)
+    assert first.startswith(str(site)), "the test must import the wheel's dexrl, not the checkout's"
+    assert "name: pen" in rest and "name: dapg_released" in rest
