@@ -20,16 +20,16 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def write_run(root: Path, task: str, algo: str, reward: str, seed: int, n=None, train=(), evals=(), steps=(),
-              horizon=200, finished=True, demos=None, algo_config=()) -> Path:
+              horizon=200, finished=True, demos=None, algo_config=(), task_config=()) -> Path:
     """A run folder as dexrl writes it: config.json, metrics/scalars/*.csv, summary.json if finished.
 
     demos: the config's demos.name (None: a config written before that key existed);
-    algo_config: (key, value) pairs of the config's algo section besides name and rl."""
+    algo_config, task_config: (key, value) pairs of the config's algo and task sections besides their names."""
     run = root / f"{task}-{algo}-{reward}{'' if demos is None else '-' + demos}" / f"seed{seed}"
     scalars = run / "metrics" / "scalars"
     (scalars / "train").mkdir(parents=True)
     (scalars / "eval").mkdir()
-    config = {"task": {"name": task}, "algo": {"name": algo, "rl": True, **dict(algo_config)}, "reward": {"type": reward}, "seed": seed,
+    config = {"task": {"name": task, **dict(task_config)}, "algo": {"name": algo, "rl": True, **dict(algo_config)}, "reward": {"type": reward}, "seed": seed,
               "iterations": 100, "trajectories_per_iter": 200}
     if demos is not None:
         config["demos"] = {"name": demos, "source": "file", "path": f"{demos}.hdf5"}
@@ -189,6 +189,24 @@ def test_runs_that_differ_in_a_setting_are_separate_methods_named_by_it(tmp_path
     assert "| door | DAPG-released (sh, algo.step_size=0.1) | 2 | 0: 74, 1: 66 |" in md
     bands = bands_by_task(report.runs, "train/success_rate", "iterations")["door"]
     assert sorted(k[-1] for k in bands) == ["", "algo.step_size=0.1", "algo.step_size=0.2"]
+
+
+def test_a_method_keeps_one_label_on_every_task(tmp_path):
+    """Algorithm settings are compared across tasks (relocate's only NPG run is still "step_size=0.05", door's
+    other one "0.2"); task settings among one task's runs (pen's horizon is no variant, relocate's mass is)."""
+    def run(task, seed, step, **task_config):
+        write_run(tmp_path / f"{task}{step}", task, "npg", "shaped", seed, n=10, train=[0.5],
+                  algo_config=[("step_size", step)], task_config=[("horizon", 100 if task == "pen" else 200),
+                                                                  *task_config.items()])
+
+    run("door", 0, 0.05), run("door", 0, 0.2), run("pen", 0, 0.05)
+    run("relocate", 0, 0.05, mass_scale=1.0), run("relocate", 1, 0.05, mass_scale=[0.5, 1.5])
+    write_report([tmp_path], tmp_path / "report")
+    rows = csv.DictReader(open(tmp_path / "report" / "table1.csv"))
+    assert sorted((r["task"], r["variant"]) for r in rows) == [
+        ("door", "algo.step_size=0.05"), ("door", "algo.step_size=0.2"), ("pen", "algo.step_size=0.05"),
+        ("relocate", "algo.step_size=0.05, task.mass_scale=1.0"),
+        ("relocate", "algo.step_size=0.05, task.mass_scale=[0.5, 1.5]")]
 
 
 def test_pngs_are_real_images_of_one_panel_per_task(report):

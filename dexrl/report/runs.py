@@ -88,19 +88,33 @@ class Run:
 def label_variants(runs: list[Run]) -> None:
     """Set each run's variant: its values of the settings that differ between runs of its method.
 
-    A setting a run's config lacks (one written before the setting existed) is left out of its label."""
-    groups: dict[tuple, list[Run]] = {}
-    for run in runs:
-        groups.setdefault(run.base_key, []).append(run)
-    for members in groups.values():
-        settings = [run.settings() for run in members]
+    Task settings are compared among the runs of one task; the others among the
+    method's runs on every task, so that a method keeps one label (one column of
+    Table I) across tasks. A setting a run's config lacks (one written before the
+    setting existed) is left out of its label."""
+
+    def is_task(key: str) -> bool:
+        return key.startswith("task.")
+
+    def varying(members: list[Run], keep) -> set[str]:
         values: dict[str, set[str]] = {}
-        for s in settings:
-            for k, v in s.items():
-                values.setdefault(k, set()).add(v)
-        varying = sorted(k for k, vs in values.items() if len(vs) > 1)
-        for run, s in zip(members, settings):
-            run.variant = ", ".join(f"{k}={s[k]}" for k in varying if k in s)
+        for run in members:
+            for k, v in run.settings().items():
+                if keep(k):
+                    values.setdefault(k, set()).add(v)
+        return {k for k, vs in values.items() if len(vs) > 1}
+
+    per_task: dict[tuple, list[Run]] = {}
+    across_tasks: dict[tuple, list[Run]] = {}
+    for run in runs:
+        per_task.setdefault(run.base_key, []).append(run)
+        across_tasks.setdefault(run.base_key[1:], []).append(run)
+    task_keys = {key: varying(members, is_task) for key, members in per_task.items()}
+    other_keys = {key: varying(members, lambda k: not is_task(k)) for key, members in across_tasks.items()}
+    for run in runs:
+        keys = sorted(task_keys[run.base_key] | other_keys[run.base_key[1:]])
+        s = run.settings()
+        run.variant = ", ".join(f"{k}={s[k]}" for k in keys if k in s)
 
 
 def _get(tree: dict, dotted: str):
