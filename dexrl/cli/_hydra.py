@@ -18,7 +18,6 @@ from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, 
                       run_name)
 
 
-
 def _conf_dir() -> Path:
     """DEXRL_CONF if set; else dexrl/conf in an installed wheel, or conf/ at the root of a checkout."""
     if "DEXRL_CONF" in os.environ:

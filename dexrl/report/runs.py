@@ -93,14 +93,13 @@ def label_variants(runs: list[Run]) -> None:
     Table I) across tasks. A setting a run's config lacks (one written before the
     setting existed) is left out of its label."""
 
-    def is_task(key: str) -> bool:
-        return key.startswith("task.")
+    settings = {id(run): run.settings() for run in runs}
 
-    def varying(members: list[Run], keep) -> set[str]:
+    def varying(members: list[Run], task_section: bool) -> set[str]:
         values: dict[str, set[str]] = {}
         for run in members:
-            for k, v in run.settings().items():
-                if keep(k):
+            for k, v in settings[id(run)].items():
+                if k.startswith("task.") == task_section:
                     values.setdefault(k, set()).add(v)
         return {k for k, vs in values.items() if len(vs) > 1}
 
@@ -109,11 +108,11 @@ def label_variants(runs: list[Run]) -> None:
     for run in runs:
         per_task.setdefault(run.base_key, []).append(run)
         across_tasks.setdefault(run.base_key[1:], []).append(run)
-    task_keys = {key: varying(members, is_task) for key, members in per_task.items()}
-    other_keys = {key: varying(members, lambda k: not is_task(k)) for key, members in across_tasks.items()}
+    task_keys = {key: varying(members, True) for key, members in per_task.items()}
+    other_keys = {key: varying(members, False) for key, members in across_tasks.items()}
     for run in runs:
+        s = settings[id(run)]
         keys = sorted(task_keys[run.base_key] | other_keys[run.base_key[1:]])
-        s = run.settings()
         run.variant = ", ".join(f"{k}={s[k]}" for k in keys if k in s)
 
 
