@@ -125,6 +125,7 @@ class PolicyGradientConfig:
     bc_batch_size: int = 32
     bc_lr: float = 1e-3
     bc_loss: str = "nll"  # nll: the paper's maximum likelihood; mse: the released code
+    bc_candidates: int = 1  # > 1: keep the clone whose sampled episodes succeed most (not in the paper)
     # natural policy gradient
     step_size: float = 0.05
     step_rule: str = "eq4"  # eq4: sqrt(delta / g'F^-1 g) (paper and mjrl); kl: sqrt(2 delta / ...)
@@ -208,7 +209,7 @@ def recorded_demos_name(config: dict) -> str:
 
 @dataclass
 class EvalSettings:
-    every: int = 5  # iterations between mean-policy evaluations (0: only at the end)
+    every: int = 5  # iterations between mean-policy evaluations (0: after BC and at the end only)
     episodes: int = 100
 
 

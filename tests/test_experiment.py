@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -82,6 +83,20 @@ def test_bad_config_is_refused_at_start(tmp_path):
     assert debug.returncode != 0 and "Traceback" in debug.stderr and "ValueError: algo.step_size" in debug.stderr
 
 
+@pytest.mark.parametrize("override, message", [
+    ("algo.bc_candidates=0", "algo.bc_candidates must be >= 1, got 0"),
+    ("algo.value_batch_size=0", "algo.bc_batch_size/value_batch_size/value_epochs must be >= 1 each, got (32, 0, 2)"),
+    ("algo.cg_iters=0", "algo.cg_iters/damping must be cg_iters >= 1, damping >= 0, got (0, 0.0001)"),
+    ("algo.hidden_sizes=[]", "algo.hidden_sizes must be a non-empty list of sizes >= 1, got []"),
+    ("algo.value_lr=0", "algo.bc_lr/value_lr/value_weight_decay must be learning rates > 0"),
+    ("torch_threads=0", "torch_threads must be >= 1, got 0"),
+    ("threads=-1", "threads must be >= 0 (0: all cores), got -1"),
+])
+def test_bad_algorithm_and_thread_values_are_refused_by_name(override, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        validate(composed(override))
+
+
 @needs_shared
 def test_demos_of_the_wrong_task_are_refused_before_training(tmp_path):
     with pytest.raises(ValueError, match="task hammer expects 46 and 26"):
@@ -109,6 +124,17 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
     assert len(rows) == (3 if algo != "bc" else 1)  # iteration 0 (after BC) and every iteration
     if algo != "bc":
         assert (run / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().count("\n") == 2
+
+
+@needs_shared
+def test_clone_candidates_are_scored_on_rollouts_that_count_as_env_steps(tmp_path):
+    run = tmp_path / "run"
+    summary = Experiment(composed("algo=dapg", "algo.bc_candidates=3", "iterations=1", *TINY), run).run()
+    assert summary["env_steps"] == 3 * 4 * 200 + 4 * 200  # three scored clones, then one iteration
+    scalars = run / "metrics" / "scalars" / "bc"
+    assert (scalars / "chosen_candidate.csv").read_text().split(",")[0] == "0"  # logged at iteration 0
+    rows = [(scalars / f"candidate{i}_success_rate.csv").read_text() for i in range(3)]
+    assert all(r.startswith("0,") for r in rows)
 
 
 @needs_shared

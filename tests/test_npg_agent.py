@@ -7,7 +7,7 @@ import torch
 from shared_data import DOOR_DEMOS, needs_shared
 
 from dexrl.algorithms import PolicyGradientAgent
-from dexrl.collectors import EpisodeSampler
+from dexrl.collectors import EpisodeSampler, EpisodeStats
 from dexrl.config import PolicyGradientConfig
 from dexrl.demos import load_demos
 from dexrl.envs import make_env
@@ -51,3 +51,37 @@ def test_no_reward_signal_never_steps_along_noise(weighting):
         # the constant weight keeps the demo term: a natural step towards the demonstrations
         assert metrics["npg/skipped"] == 0.0 and moved
         assert demo_log_likelihood(agent) > likelihood
+
+
+@needs_shared
+def test_bc_candidates_keeps_the_clone_whose_rollouts_score_best():
+    """Most successes first, then the highest return; one candidate needs no rollouts."""
+    torch.manual_seed(0)
+    demos = load_demos(DOOR_DEMOS, "door")[:2]
+    env = make_env("door", num_envs=2, reward="sparse", seed=0, threads=1)
+    scores = [(0.0, 3.0), (0.01, 0.5), (0.01, 2.0), (0.0, 9.0)]  # candidate 2 should win
+    seen = []
+
+    def rollouts():
+        seen.append({k: v.clone() for k, v in agent.policy.state_dict().items()})
+        success, mean_return = scores[len(seen) - 1]
+        episodes = 100
+        return EpisodeStats(success=torch.arange(episodes) < success * episodes,
+                            returns=torch.full((episodes,), mean_return), lengths=torch.full((episodes,), 200),
+                            goal_steps=torch.zeros(episodes, dtype=torch.long))
+
+    agent = PolicyGradientAgent(PolicyGradientConfig(bc_epochs=1, bc_candidates=4), env, demos)
+    metrics = agent.pretrain(rollouts)
+    assert len(seen) == 4 and metrics["bc/chosen_candidate"] == 2
+    assert metrics["bc/chosen_success_rate"] == 0.01 and metrics["bc/chosen_return"] == 2.0
+    assert [metrics[f"bc/candidate{i}_success_rate"] for i in range(4)] == [0.0, 0.01, 0.01, 0.0]
+    final = agent.policy.state_dict()
+    assert all(torch.equal(final[k], seen[2][k]) for k in final)
+    assert not torch.equal(seen[0]["layers.0.weight"], seen[1]["layers.0.weight"])  # a fresh init each
+    assert torch.equal(seen[0]["in_shift"], seen[3]["in_shift"])  # the demos' normalisation stays
+
+    single = PolicyGradientAgent(PolicyGradientConfig(bc_epochs=1), env, demos)
+    assert "bc/chosen_candidate" not in single.pretrain()  # no rollouts asked for
+    several = PolicyGradientAgent(PolicyGradientConfig(bc_epochs=1, bc_candidates=2), env, demos)
+    with pytest.raises(ValueError, match="algo.bc_candidates=2 needs rollouts"):
+        several.pretrain()

@@ -57,6 +57,22 @@ def test_gaussian_mlp_init_and_transformations():
         net.set_transformations(in_shift=torch.zeros(5))
 
 
+def test_reset_parameters_draws_a_fresh_init_and_keeps_the_normalisation():
+    torch.manual_seed(0)
+    net = GaussianMLP(4, 2, hidden_sizes=(8,), init_log_std=-0.5)
+    shift = torch.tensor([1.0, 2.0, 3.0, 4.0])
+    net.set_transformations(in_shift=shift)
+    first = [p.detach().clone() for p in net.parameters()]
+    with torch.no_grad():
+        for p in net.parameters():
+            p.add_(1.0)
+    net.reset_parameters()
+    assert torch.equal(net.in_shift, shift)
+    assert torch.allclose(net.log_std, torch.full((2,), -0.5))
+    assert net.layers[-1].weight.abs().max() < 0.01  # scaled again, as at construction
+    assert not torch.equal(net.layers[0].weight, first[0])  # a new draw, not the first init
+
+
 def test_clamp_log_std():
     net = GaussianMLP(3, 4, min_log_std=-3.0)
     with torch.no_grad():

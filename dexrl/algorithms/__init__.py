@@ -2,7 +2,9 @@
 
 An agent gives the experiment loop what it needs and nothing of how it learns:
   actor            TorchRL actor that samples (RANDOM mode) and evaluates (DETERMINISTIC mode)
-  pretrain()       work before the first iteration (e.g. BC on the demos) -> metrics
+  pretrain(rollouts)  work before the first iteration (e.g. BC on the demos) -> metrics; rollouts()
+                   samples one iteration's episodes of the current actor, for an agent that scores
+                   what it pretrained (their env steps count in the run's)
   update(batch)    one iteration on that iteration's (E, T) episodes with their "mask" -> metrics
   policy_record()  the policy, as dexrl-eval loads it
   state_dict() / load_state_dict()   everything needed to continue exactly

@@ -5,10 +5,14 @@ the time-feature value baseline), whitened — or zero when every sampled reward
 is the same, so that no step follows the baseline's noise; the gradient of eq. 6 from
 `DAPGLoss` (its demo term vanishes for lam0 = 0, which is NPG); one normalized
 natural-gradient step; the log-std floor; the value baseline refitted on
-discounted returns. BC pretraining on the demonstrations comes first.
+discounted returns. BC pretraining on the demonstrations comes first; with
+bc_candidates > 1 it trains that many clones and keeps the one whose own sampled
+episodes succeed most often (an option beyond the paper: docs/algorithms.md).
 """
 
+import copy
 import warnings
+from collections.abc import Callable
 from typing import Optional
 
 import torch
@@ -16,6 +20,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives.value import GAE
 from torchrl.objectives.value.functional import reward2go
 
+from ..collectors import EpisodeStats
 from ..config import PolicyGradientConfig
 from ..losses import DAPGLoss, behaviour_cloning, gaussian_kl, set_normalisation_from_demos
 from ..optim.npg import NaturalGradient
@@ -41,10 +46,20 @@ class PolicyGradientAgent:
             (cfg.bc_loss in ("nll", "mse"), "algo.bc_loss", "nll or mse", cfg.bc_loss),
             (cfg.weighting in ("paper", "constant"), "algo.weighting", "paper or constant", cfg.weighting),
             (cfg.step_rule in ("eq4", "kl"), "algo.step_rule", "eq4 or kl", cfg.step_rule),
-            (0 < cfg.gamma <= 1 and 0 <= cfg.gae_lambda <= 1, "algo.gamma/gae_lambda", "in (0, 1]",
-             (cfg.gamma, cfg.gae_lambda)),
+            (0 < cfg.gamma <= 1 and 0 <= cfg.gae_lambda <= 1, "algo.gamma/gae_lambda",
+             "gamma in (0, 1], gae_lambda in [0, 1]", (cfg.gamma, cfg.gae_lambda)),
             (cfg.lam0 >= 0 and 0 < cfg.lam1 <= 1, "algo.lam0/lam1", "lam0 >= 0, lam1 in (0, 1]", (cfg.lam0, cfg.lam1)),
             (cfg.bc_epochs >= 0, "algo.bc_epochs", ">= 0", cfg.bc_epochs),
+            (cfg.bc_candidates >= 1, "algo.bc_candidates", ">= 1", cfg.bc_candidates),
+            (len(cfg.hidden_sizes) >= 1 and min(cfg.hidden_sizes) >= 1, "algo.hidden_sizes",
+             "a non-empty list of sizes >= 1", cfg.hidden_sizes),
+            (cfg.cg_iters >= 1 and cfg.damping >= 0, "algo.cg_iters/damping", "cg_iters >= 1, damping >= 0",
+             (cfg.cg_iters, cfg.damping)),
+            (min(cfg.bc_batch_size, cfg.value_batch_size, cfg.value_epochs) >= 1,
+             "algo.bc_batch_size/value_batch_size/value_epochs", ">= 1 each",
+             (cfg.bc_batch_size, cfg.value_batch_size, cfg.value_epochs)),
+            (cfg.bc_lr > 0 and cfg.value_lr > 0 and cfg.value_weight_decay >= 0, "algo.bc_lr/value_lr/value_weight_decay",
+             "learning rates > 0, weight decay >= 0", (cfg.bc_lr, cfg.value_lr, cfg.value_weight_decay)),
         ]
 
     def __init__(self, cfg: PolicyGradientConfig, env, demos: Optional[list[dict]] = None):
@@ -67,15 +82,40 @@ class PolicyGradientAgent:
         self.iteration = 0  # RL updates made: k in lam1^k
 
     # -- behaviour cloning -----------------------------------------------------
-    def pretrain(self) -> dict:
-        """BC on the demos (with the policy's normalisation set from them); metrics."""
+    def pretrain(self, rollouts: Optional[Callable[[], EpisodeStats]] = None) -> dict:
+        """BC on the demos (with the policy's normalisation set from them); metrics.
+
+        With bc_candidates > 1, each further clone starts from a fresh initialisation
+        (its minibatch order differs too), ``rollouts()`` scores each on one iteration's
+        sampled episodes, and the one with the highest success rate, then mean return,
+        is kept. What separates a sparse run that takes off from one that waits is
+        whether its clone's sampled episodes ever succeed (docs/results.md).
+        """
         if self.demos is None or self.cfg.bc_epochs == 0:
             return {}
+        candidates = self.cfg.bc_candidates
+        if candidates > 1 and rollouts is None:
+            raise ValueError(f"algo.bc_candidates={candidates} needs rollouts to score the clones")
         obs, act = self.demos["observation"], self.demos["action"]
         set_normalisation_from_demos(self.policy, obs, act)
-        losses = behaviour_cloning(self.policy, obs, act, epochs=self.cfg.bc_epochs, batch_size=self.cfg.bc_batch_size,
-                                   lr=self.cfg.bc_lr, loss_type=self.cfg.bc_loss)
-        return {"bc/loss_first_epoch": losses[0], "bc/loss_last_epoch": losses[-1]}
+        clones = []  # (success rate, mean return, BC losses, policy state)
+        for candidate in range(candidates):
+            if candidate:
+                self.policy.reset_parameters()
+            losses = behaviour_cloning(self.policy, obs, act, epochs=self.cfg.bc_epochs,
+                                       batch_size=self.cfg.bc_batch_size, lr=self.cfg.bc_lr, loss_type=self.cfg.bc_loss)
+            stats = rollouts() if candidates > 1 else None
+            score = (stats.success_rate, stats.mean_return) if stats else (0.0, 0.0)
+            clones.append((*score, losses, copy.deepcopy(self.policy.state_dict())))
+        chosen = max(range(candidates), key=lambda i: clones[i][:2])
+        success, mean_return, losses, state = clones[chosen]
+        self.policy.load_state_dict(state)
+        metrics = {"bc/loss_first_epoch": losses[0], "bc/loss_last_epoch": losses[-1]}
+        if candidates > 1:
+            metrics.update({"bc/chosen_candidate": chosen, "bc/chosen_success_rate": success,
+                            "bc/chosen_return": mean_return,
+                            **{f"bc/candidate{i}_success_rate": clone[0] for i, clone in enumerate(clones)}})
+        return metrics
 
     # -- one RL iteration ------------------------------------------------------
     def update(self, batch: TensorDictBase) -> dict:

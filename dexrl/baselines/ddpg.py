@@ -146,8 +146,8 @@ class DDPGAgent:
                 f"time/{name}_gradient_steps_per_s": (steps - skipped) / seconds if steps else 0.0}
 
     # -- the agent interface ---------------------------------------------------
-    def pretrain(self) -> dict:
-        """pretrain_steps gradient steps on the demonstrations alone."""
+    def pretrain(self, rollouts=None) -> dict:
+        """pretrain_steps gradient steps on the demonstrations alone (rollouts: unused)."""
         if not self.cfg.pretrain_steps:
             return {}
         return self._train(self.cfg.pretrain_steps, "pretrain")

@@ -26,7 +26,7 @@ import torch
 from tqdm import tqdm
 
 from ..algorithms import algorithm_checks, build_agent
-from ..collectors import EpisodeSampler, episode_stats
+from ..collectors import EpisodeSampler, EpisodeStats, episode_stats
 from ..demos import load_demos
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
@@ -66,6 +66,8 @@ def validate(cfg: ExperimentConfig) -> None:
         (cfg.eval.every >= 0, "eval.every", ">= 0", cfg.eval.every),
         (cfg.eval.episodes >= 1, "eval.episodes", ">= 1", cfg.eval.episodes),
         (cfg.checkpoint_every >= 1, "checkpoint_every", ">= 1", cfg.checkpoint_every),
+        (cfg.threads >= 0, "threads", ">= 0 (0: all cores)", cfg.threads),
+        (cfg.torch_threads >= 1, "torch_threads", ">= 1", cfg.torch_threads),
         (cfg.demos.source in ("file", "none"), "demos.source", "file or none", cfg.demos.source),
     ]
     checks += algorithm_checks(cfg.algo)  # each algorithm family checks its own values
@@ -196,6 +198,12 @@ class Experiment:
         save_checkpoint(self.checkpoint_dir, self.iteration, self._state())
 
     # -- the loop --------------------------------------------------------------
+    def _pretrain_rollouts(self) -> EpisodeStats:
+        """One iteration's sampled episodes of the policy as pretraining left it; their env steps count."""
+        stats = episode_stats(self.sampler.sample())
+        self.env_steps += int(stats.lengths.sum())
+        return stats
+
     def _evaluate(self) -> dict:
         stats = evaluate(self.eval_env, self.agent.actor, self.cfg.eval.episodes)
         return {"eval/success_rate": stats.success_rate, "eval/return": stats.mean_return}
@@ -222,7 +230,7 @@ class Experiment:
         cfg = self.cfg
         if not self.started:
             start = time.perf_counter()
-            metrics = self.agent.pretrain()
+            metrics = self.agent.pretrain(self._pretrain_rollouts)
             metrics.update(self._evaluate())
             self.wall_time += time.perf_counter() - start
             self.started = True

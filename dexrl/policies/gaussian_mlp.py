@@ -41,15 +41,26 @@ class GaussianMLP(nn.Module):
         self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
         self.min_log_std = float(min_log_std)
         sizes = (self.obs_dim, *self.hidden_sizes, self.act_dim)
+        self.init_log_std = float(init_log_std)
         self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
-        with torch.no_grad():
-            self.layers[-1].weight.mul_(0.01)
-            self.layers[-1].bias.mul_(0.01)
-        self.log_std = nn.Parameter(torch.full((self.act_dim,), float(init_log_std)))
+        self.log_std = nn.Parameter(torch.empty(self.act_dim))
+        self._shrink_last_layer_and_reset_log_std()
         self.register_buffer("in_shift", torch.zeros(self.obs_dim))
         self.register_buffer("in_scale", torch.ones(self.obs_dim))
         self.register_buffer("out_shift", torch.zeros(self.act_dim))
         self.register_buffer("out_scale", torch.ones(self.act_dim))
+
+    @torch.no_grad()
+    def _shrink_last_layer_and_reset_log_std(self) -> None:
+        self.layers[-1].weight.mul_(0.01)
+        self.layers[-1].bias.mul_(0.01)
+        self.log_std.fill_(self.init_log_std)
+
+    def reset_parameters(self) -> None:
+        """A fresh initialisation drawn as at construction; the normalisation is kept."""
+        for layer in self.layers:
+            layer.reset_parameters()
+        self._shrink_last_layer_and_reset_log_std()
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = (obs - self.in_shift) / (self.in_scale + 1e-8)
