@@ -19,11 +19,13 @@ checkpoint_every: 5
 resume: false
 wandb: true
 
-hydra:  # run folders <task>-<algo>-<reward>[-<demos>demos]/seed<k>: -expertdemos etc. unless the paper's demos
+# run folders <task>-<algo>-<reward>[-<demos>demos]/seed<k>: -expertdemos etc. unless the demos are
+# the paper's or the algorithm reads none
+hydra:
   run:
-    dir: outputs/runs/${dexrl.run_name:${task.name},${algo.name},${reward.type},${demos.name}}/seed${seed}
+    dir: outputs/runs/${dexrl.run_name:${task.name},${algo.name},${reward.type},${dexrl.demos_read:${algo},${demos.name}}}/seed${seed}
   sweep:
     dir: outputs/runs
-    subdir: ${dexrl.run_name:${task.name},${algo.name},${reward.type},${demos.name}}/seed${seed}
+    subdir: ${dexrl.run_name:${task.name},${algo.name},${reward.type},${dexrl.demos_read:${algo},${demos.name}}}/seed${seed}
   job:
     chdir: false

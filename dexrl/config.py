@@ -5,11 +5,12 @@ wrong type fails before any work. The experiment and tools take these plain
 dataclasses, so they run from Python without Hydra:
 
     Experiment(ExperimentConfig(task=TaskConfig("pen"), reward=RewardConfig("sparse"),
-                                demos=DemosConfig(path="data/pen-expert-v0.hdf5")), run_dir)
+                                demos=DemosConfig(name="expert", path="data/pen-expert-v0.hdf5")), run_dir)
 
 Their defaults are the paper's DAPG (algo PolicyGradientConfig()), which reads demos.
 """
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any, Optional
 
@@ -101,6 +102,11 @@ def run_name(task: str, algo: str, reward: str, demos: str) -> str:
     """A run's folder name: <task>-<algo>-<reward>, plus -<demos>demos unless they are the paper's."""
     suffix = "" if demos in PAPER_DEMOS else f"-{demos}demos"
     return f"{task}-{algo}-{reward}{suffix}"
+
+
+def demos_read(algo: Mapping, demos: str) -> str:
+    """demos (a demos.name) if the algorithm config reads demonstrations, else none: what a run's folder names."""
+    return demos if saved_algo_config(dict(algo)).reads_demos() else "none"
 
 
 def saved_demos_name(demos: dict) -> str:

@@ -212,8 +212,10 @@ def test_memory_state_round_trips_exactly():
     a = filled()
     a.update_priority(a.sample(), torch.tensor([0.5, 1.0, 2.0]))
     state = a.state_dict()
-    b = filled()
+    torch.manual_seed(4)
+    b = ReplayMemory(capacity=6, batch_size=3, demos=transitions([100, 101], True), prioritized=True)  # as resumed
     b.load_state_dict(state)
+    assert len(b) == len(a)
     for _ in range(3):
         sa, sb = a.sample(), b.sample()
         assert torch.equal(sa["index"], sb["index"]) and torch.equal(sa["priority_weight"], sb["priority_weight"])

@@ -12,6 +12,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from dexrl.demos.hand_dapg import load_hand_dapg_demos
+from dexrl.policies import load_policy, policy_record
 from dexrl.policies.gaussian_mlp import GaussianMLP, make_actor
 from dexrl.policies.mjrl import load_mjrl_policy, read_mjrl_policy_arrays
 from shared_data import HAND_DAPG, needs_shared
@@ -160,3 +161,16 @@ def test_wrong_obs_and_act_dim():
         load_mjrl_policy(policy_path("door"), obs_dim=45)
     with pytest.raises(ValueError, match=r"actions of size 28.*expects 24"):
         load_mjrl_policy(policy_path("door"), obs_dim=39, act_dim=24)
+
+
+def test_a_dexrl_policy_file_with_missing_or_misfit_parts_is_refused_by_name(tmp_path):
+    net = GaussianMLP(39, 28, [8])
+    record = policy_record(net)
+    lacking = tmp_path / "lacking.pt"
+    torch.save({k: v for k, v in record.items() if k != "obs_dim"}, lacking)
+    with pytest.raises(ValueError, match=r"policy file .*lacking\.pt \(dexrl-policy/1\) lacks obs_dim"):
+        load_policy(lacking)
+    misfit = tmp_path / "misfit.pt"
+    torch.save({**record, "hidden_sizes": [16]}, misfit)
+    with pytest.raises(ValueError, match=r"policy file .*misfit\.pt: its weights do not fit its sizes"):
+        load_policy(misfit)

@@ -9,13 +9,14 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from PIL import Image
 from shared_data import expert, needs_shared
 
 from dexrl.cli._hydra import CONF_DIR, register_configs
-from dexrl.cli.eval import run_grid
+from dexrl.cli.eval import run_eval, run_grid
 from dexrl.config import EvalConfig, GridConfig, TaskConfig
 from dexrl.envs import make_env
 from dexrl.experiment import Experiment
@@ -94,6 +95,20 @@ def test_video_decodes_with_the_episodes_frames_and_caption(relocate_eval):
     assert green(frames[0][corner]) == 0 and green(frames[-1][corner]) > 10  # "success" by the end
 
 
+def test_sampled_evaluation_follows_the_seed(tmp_path):
+    policy = tmp_path / "door_policy.pt"
+    save_policy(GaussianMLP(39, 28, [8]), policy)
+
+    def returns(seed):
+        cfg = EvalConfig(task=TaskConfig("door"), policy=str(policy), episodes=2, seed=seed, stochastic=True,
+                         threads=1)
+        return [e["return"] for e in run_eval(cfg, tmp_path / f"seed{seed}")["per_episode"]]
+
+    first = returns(0)
+    torch.manual_seed(123)  # whatever torch's state was, the seed decides the action noise
+    assert returns(0) == first and returns(1) != first
+
+
 def test_bad_grid_and_video_settings_are_refused(tmp_path):
     policy = tmp_path / "door_policy.pt"
     save_policy(GaussianMLP(39, 28, [8]), policy)
@@ -105,6 +120,8 @@ def test_bad_grid_and_video_settings_are_refused(tmp_path):
         record_episodes(make_env("door"), actor, tmp_path, width=100)
     camera = eval_cli("task=door", f"policy={policy}", "video=true", "render.camera=top", f"hydra.run.dir={tmp_path}/c")
     assert camera.returncode == 2 and "task door has no camera 'top'; its cameras: fixed, vil_camera" in camera.stderr
+    no_episodes = eval_cli("task=door", f"policy={policy}", "video=true", "episodes=0", f"hydra.run.dir={tmp_path}/z")
+    assert no_episodes.returncode == 2 and "dexrl-eval: error: episodes must be >= 1, got 0" in no_episodes.stderr
     assert not list(tmp_path.glob("**/*.mp4")) and not list(tmp_path.glob("**/robustness.*"))
 
 

@@ -11,6 +11,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from dexrl.cli._hydra import CONF_DIR, register_configs, threads_per_job
+import dexrl.experiment.experiment as experiment_module
 from dexrl.experiment import Experiment
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,7 +55,7 @@ def test_threads_come_from_the_launchers_variable(monkeypatch):
     assert OmegaConf.to_object(composed()).threads == 3
 
 
-def test_resume_skips_a_finished_run_and_extends_a_shorter_one(tmp_path):
+def test_resume_skips_a_finished_run_and_extends_a_shorter_one(tmp_path, monkeypatch):
     run = tmp_path / "run"
     first = Experiment(OmegaConf.to_object(composed(*TINY, "threads=1")), run).run()
     saved = (run / "summary.json").read_text()
@@ -65,14 +66,24 @@ def test_resume_skips_a_finished_run_and_extends_a_shorter_one(tmp_path):
     assert (run / "metrics" / "scalars" / "env_steps.csv").read_text() == metrics
     longer = Experiment(OmegaConf.to_object(composed(*TINY, "iterations=2", "resume=true")), run).run()
     assert longer["iterations"] == 2 and longer["env_steps"] == 2 * 2 * 200
+    def no_work(*args, **kwargs):
+        raise AssertionError("an env was built before the config was checked")
+
+    monkeypatch.setattr(experiment_module, "make_env", no_work)
     with pytest.raises(ValueError, match="config differs from the saved one in: seed"):
-        Experiment(OmegaConf.to_object(composed(*TINY, "iterations=2", "resume=true", "seed=1")), run)
+        Experiment(OmegaConf.to_object(composed(*TINY, "iterations=3", "resume=true", "seed=1")), run)
+    with pytest.raises(ValueError, match="resume=true with iterations=1, but the run in .* is at iteration 2 "
+                                         "already: ask for iterations >= 2"):
+        Experiment(OmegaConf.to_object(composed(*TINY, "iterations=1", "resume=true")), run)
 
 
 @pytest.mark.parametrize("overrides,folder", [
     (["task=pen", "algo=dapg", "reward=sparse", "seed=2"], "pen-dapg-sparse/seed2"),
     (["task=pen", "algo=dapg", "reward=sparse", "demos=expert"], "pen-dapg-sparse-expertdemos/seed0"),
     (["algo=npg", "demos=none"], "door-npg-shaped/seed0"),
+    (["algo=npg", "demos=expert"], "door-npg-shaped/seed0"),  # NPG reads no demos: one folder either way
+    (["algo=ddpg", "demos=expert"], "door-ddpg-shaped/seed0"),
+    (["algo=ddpgfd", "demos=expert"], "door-ddpgfd-shaped-expertdemos/seed0"),
 ])
 def test_run_folders_keep_runs_on_different_demos_apart(overrides, folder):
     cfg = composed(*overrides, hydra=True)

@@ -15,7 +15,7 @@ from omegaconf import MISSING, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig,
-                      run_name)
+                      demos_read, run_name)
 
 
 def _conf_dir() -> Path:
@@ -29,8 +29,8 @@ def _conf_dir() -> Path:
 
 CONF_DIR = _conf_dir()
 
-# errors a user can fix: bad input files, sizes, values
-USER_ERRORS = (ValueError, FileNotFoundError, TypeError, KeyError, OmegaConfBaseException)
+# errors a user can fix: bad input files, sizes, values (anything else is a bug: its traceback is shown)
+USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
 FAILURE_FILE = "error.txt"  # a failed sweep job's error, in its run folder (dexrl-report lists it)
 
 
@@ -44,6 +44,7 @@ def threads_per_job(n_jobs: int) -> int:
 # at import, so that a sweep's worker processes, which import the entry point, know it too
 OmegaConf.register_new_resolver("dexrl.threads_per_job", threads_per_job, replace=True)
 OmegaConf.register_new_resolver("dexrl.run_name", run_name, replace=True)
+OmegaConf.register_new_resolver("dexrl.demos_read", demos_read, replace=True)
 
 
 def _sweep_failure_file() -> Optional[Path]:

@@ -31,6 +31,8 @@ from ._hydra import CONF_DIR, friendly_errors, register_configs
 @friendly_errors("dexrl-demos replay")
 def _replay(cfg) -> None:
     config: ReplayConfig = OmegaConf.to_object(cfg)
+    if config.skip < 0:
+        raise ValueError(f"skip must be >= 0 (leading steps left out of both returns), got {config.skip}")
     demos = load_demos(config.path, config.task.name)
     check_replayable(demos, config.path)
     result = replay_demos(config.task.name, demos, skip=config.skip)

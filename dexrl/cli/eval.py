@@ -30,16 +30,39 @@ from ..video import record_episodes
 from ._hydra import CONF_DIR, friendly_errors, register_configs
 
 
-def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:
+def check_eval(cfg: EvalConfig) -> None:
+    """Refuse bad values before any episode is run or filmed, naming the key and what was expected."""
+    check_task(cfg.task.name)
+    checks = [
+        (cfg.episodes >= 1, "episodes", ">= 1", cfg.episodes),
+        (not cfg.video or cfg.render.episodes >= 1, "render.episodes", ">= 1", cfg.render.episodes),
+        (cfg.threads >= 0, "threads", ">= 0 (0: all cores)", cfg.threads),
+        (cfg.torch_threads >= 1, "torch_threads", ">= 1", cfg.torch_threads),
+    ]
+    for ok, key, expected, got in checks:
+        if not ok:
+            raise ValueError(f"{key} must be {expected}, got {got!r}")
+    if cfg.grid.mass or cfg.grid.size:  # a grid axis not given is the task's one fixed scale
+        cfg.grid.mass or _fixed("task.mass_scale", cfg.task.mass_scale)
+        cfg.grid.size or _fixed("task.size_scale", cfg.task.size_scale)
+
+
+def _setup(cfg: EvalConfig):
+    """Checked values, torch's threads and seed (sampled actions follow cfg.seed); the policy file's
+    actor, its sizes checked against the task's."""
+    check_eval(cfg)
     torch.set_num_threads(cfg.torch_threads)
-    if cfg.episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {cfg.episodes}")
-    task = TASKS[check_task(cfg.task.name)]
-    net = load_policy(cfg.policy, task.obs_dim, task.act_dim)
+    torch.manual_seed(cfg.seed)
+    task = TASKS[cfg.task.name]
+    return policy_actor(load_policy(cfg.policy, task.obs_dim, task.act_dim))
+
+
+def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:
+    actor = _setup(cfg)
     num_envs = cfg.num_envs or min(cfg.episodes, 100)
     env = make_env(cfg.task.name, num_envs=num_envs, reward=cfg.reward, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
-    stats = evaluate(env, policy_actor(net), cfg.episodes, stochastic=cfg.stochastic)
+    stats = evaluate(env, actor, cfg.episodes, stochastic=cfg.stochastic)
     result = {"task": cfg.task.name, "mass_scale": cfg.task.mass_scale, "size_scale": cfg.task.size_scale,
               "policy": str(cfg.policy), "episodes": cfg.episodes, "seed": cfg.seed,
               "success_rate": stats.success_rate, "mean_return": stats.mean_return,
@@ -47,13 +70,6 @@ def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "episodes.json").write_text(json.dumps(result, indent=1))
     return result
-
-
-def _actor(cfg: EvalConfig):
-    """The policy file's actor, its sizes checked against the task's."""
-    torch.set_num_threads(cfg.torch_threads)
-    task = TASKS[check_task(cfg.task.name)]
-    return policy_actor(load_policy(cfg.policy, task.obs_dim, task.act_dim))
 
 
 def _fixed(key: str, scale) -> float:
@@ -64,9 +80,7 @@ def _fixed(key: str, scale) -> float:
 
 def run_grid(cfg: EvalConfig, out_dir: Path) -> list[dict]:
     """Success on every grid.mass x grid.size scaling; writes robustness.csv and robustness.png."""
-    if cfg.episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {cfg.episodes}")
-    actor = _actor(cfg)
+    actor = _setup(cfg)
     masses = cfg.grid.mass or [_fixed("task.mass_scale", cfg.task.mass_scale)]
     sizes = cfg.grid.size or [_fixed("task.size_scale", cfg.task.size_scale)]
     cells = robustness_grid(cfg.task.name, actor, masses, sizes, cfg.episodes, seed=cfg.seed, reward=cfg.reward,
@@ -78,9 +92,7 @@ def run_grid(cfg: EvalConfig, out_dir: Path) -> list[dict]:
 def run_video(cfg: EvalConfig, out_dir: Path) -> list[dict]:
     """render.episodes videos, the evaluation's first episodes (same seed), as video_<k>.mp4."""
     r = cfg.render
-    if r.episodes < 1:
-        raise ValueError(f"render.episodes must be >= 1, got {r.episodes}")
-    actor = _actor(cfg)
+    actor = _setup(cfg)
     env = make_env(cfg.task.name, num_envs=r.episodes, reward=cfg.reward, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
     return record_episodes(env, actor, out_dir, width=r.width, height=r.height, camera=r.camera, fps=r.fps,
@@ -91,6 +103,7 @@ def run_video(cfg: EvalConfig, out_dir: Path) -> list[dict]:
 def _main(cfg) -> None:
     config: EvalConfig = OmegaConf.to_object(cfg)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
+    check_eval(config)  # all of it, before the video (if any) is filmed
     if config.video:
         for v in run_video(config, out_dir):
             print(f"video={v['path']} success={v['success']} length={v['length']}")

@@ -1,11 +1,11 @@
 """dexrl [group=option ...] [key=value ...]: one training run, or a sweep with -m.
 
     dexrl                                     DAPG on door with the human demos
-    dexrl algo=dapg task=pen reward=sparse
+    dexrl algo=dapg task=pen reward=sparse demos=expert   (expert-made demos: README)
     dexrl -m seed=0,1,2 algo=npg
 
-The run folder is outputs/runs/<task>-<algo>-<reward>/seed<k> (hydra.run.dir to
-change it); resume=true continues the run in it from its latest checkpoint.
+The run folder is outputs/runs/<task>-<algo>-<reward>[-<demos>demos]/seed<k>
+(hydra.run.dir to change it); resume=true continues the run in it from its latest checkpoint.
 """
 
 from pathlib import Path

@@ -25,5 +25,10 @@ def latest_checkpoint(directory: Path) -> Optional[Path]:
     return found[-1] if found else None
 
 
+def checkpoint_iteration(path: Path) -> int:
+    """The iteration a checkpoint was written at, from its name."""
+    return int(Path(path).stem.removeprefix("iter_"))
+
+
 def load_checkpoint(path: Path) -> dict:
     return torch.load(path, map_location="cpu", weights_only=True)

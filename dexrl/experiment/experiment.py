@@ -30,7 +30,7 @@ from ..collectors import EpisodeSampler, EpisodeStats, episode_stats
 from ..demos import load_demos
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
-from .checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from .checkpoint import checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint
 from ..config import DemosConfig, ExperimentConfig, saved_demos_name
 from .run_log import RunLog
 
@@ -105,6 +105,12 @@ class Experiment:
         if resume_from is not None and not cfg.resume:
             raise ValueError(f"run folder {self.run_dir} already holds checkpoints: pass resume=true to continue "
                              "it, or choose another run folder")
+        if resume_from is not None:  # before any work: a changed config or a shorter run is refused at once
+            self._check_same_run()
+            reached = checkpoint_iteration(resume_from)
+            if reached > planned_iterations(cfg):
+                raise ValueError(f"resume=true with iterations={cfg.iterations}, but the run in {self.run_dir} is "
+                                 f"at iteration {reached} already: ask for iterations >= {reached}")
         self.finished = self._finished_summary() if cfg.resume else None
         if self.finished is not None:
             return  # nothing left to do: run() returns the saved summary
@@ -135,7 +141,6 @@ class Experiment:
         self.started = False  # BC pretraining done
         wandb_id = None
         if resume_from is not None:
-            self._check_same_run()
             wandb_id = self._restore(load_checkpoint(resume_from))
         self.log = RunLog(self.run_dir, cfg.wandb, asdict(cfg), wandb_id)
         if resume_from is not None:

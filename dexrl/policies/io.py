@@ -26,16 +26,26 @@ def policy_record(net: Policy) -> dict:
             "state_dict": net.state_dict()}
 
 
+RECORD_KEYS = {FORMAT: ("obs_dim", "act_dim", "hidden_sizes", "min_log_std", "state_dict"),
+               DETERMINISTIC_FORMAT: ("obs_dim", "act_dim", "hidden_sizes", "state_dict")}
+
+
 def policy_from_record(record: dict, path="policy") -> Policy:
     kind = record.get("format") if isinstance(record, dict) else None
+    if kind not in RECORD_KEYS:
+        raise ValueError(f"{path} is not a dexrl policy (expected format {FORMAT!r} or {DETERMINISTIC_FORMAT!r})")
+    missing = [k for k in RECORD_KEYS[kind] if k not in record]
+    if missing:
+        raise ValueError(f"policy file {path} ({kind}) lacks {', '.join(missing)}")
     if kind == FORMAT:
         net = GaussianMLP(record["obs_dim"], record["act_dim"], record["hidden_sizes"],
                           min_log_std=record["min_log_std"])
-    elif kind == DETERMINISTIC_FORMAT:
-        net = DeterministicMLP(record["obs_dim"], record["act_dim"], record["hidden_sizes"])
     else:
-        raise ValueError(f"{path} is not a dexrl policy (expected format {FORMAT!r} or {DETERMINISTIC_FORMAT!r})")
-    net.load_state_dict(record["state_dict"])
+        net = DeterministicMLP(record["obs_dim"], record["act_dim"], record["hidden_sizes"])
+    try:
+        net.load_state_dict(record["state_dict"])
+    except RuntimeError as e:  # torch lists the missing, unexpected and mis-sized tensors
+        raise ValueError(f"policy file {path}: its weights do not fit its sizes: {str(e).splitlines()[0]}") from None
     return net
 
 
