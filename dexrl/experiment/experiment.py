@@ -11,7 +11,11 @@ sees Hydra: it takes an ExperimentConfig and a run folder.
 
 resume=true continues from the latest checkpoint, starts afresh in a folder
 without one, and returns the saved summary, doing nothing, of a run that already
-ended at the requested iteration: a re-run sweep skips finished runs.
+ended at the requested iteration: a re-run sweep skips finished runs. A run
+resumed with a larger `iterations` continues exactly; it keeps the evaluation its
+shorter run ended with, so where that end was not a multiple of `eval.every` its
+later evaluations draw other episodes than a run asked for the full length at once.
+A smaller `iterations` than the run has reached is refused.
 """
 
 import fcntl
