@@ -75,6 +75,7 @@ def test_bc_candidates_keeps_the_clone_whose_rollouts_score_best():
     assert len(seen) == 4 and metrics["bc/chosen_candidate"] == 2
     assert metrics["bc/chosen_success_rate"] == 0.01 and metrics["bc/chosen_return"] == 2.0
     assert [metrics[f"bc/candidate{i}_success_rate"] for i in range(4)] == [0.0, 0.01, 0.01, 0.0]
+    assert [metrics[f"bc/candidate{i}_return"] for i in range(4)] == [3.0, 0.5, 2.0, 9.0]
     final = agent.policy.state_dict()
     assert all(torch.equal(final[k], seen[2][k]) for k in final)
     assert not torch.equal(seen[0]["layers.0.weight"], seen[1]["layers.0.weight"])  # a fresh init each

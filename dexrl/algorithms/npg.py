@@ -114,7 +114,8 @@ class PolicyGradientAgent:
         if candidates > 1:
             metrics.update({"bc/chosen_candidate": chosen, "bc/chosen_success_rate": success,
                             "bc/chosen_return": mean_return,
-                            **{f"bc/candidate{i}_success_rate": clone[0] for i, clone in enumerate(clones)}})
+                            **{f"bc/candidate{i}_success_rate": clone[0] for i, clone in enumerate(clones)},
+                            **{f"bc/candidate{i}_return": clone[1] for i, clone in enumerate(clones)}})
         return metrics
 
     # -- one RL iteration ------------------------------------------------------
