@@ -11,7 +11,7 @@ Their defaults are the paper's DAPG (algo PolicyGradientConfig()), which reads d
 """
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Optional
 
 
@@ -202,6 +202,16 @@ def saved_algo_config(algo: dict):
         if set(algo) <= {f.name for f in fields(cls)}:
             return cls(**algo)
     raise ValueError(f"saved algo config {algo.get('name')!r} fits no algorithm family")
+
+
+def completed_algo(algo: dict) -> dict:
+    """A saved algo section with the settings added since it was saved, at their defaults: what the run did.
+
+    Of no known algorithm family: as recorded."""
+    try:
+        return asdict(saved_algo_config(algo))
+    except (TypeError, ValueError):
+        return algo
 
 
 def recorded_demos_name(config: dict) -> str:

@@ -152,11 +152,12 @@ def test_the_update_gets_the_runs_cores_and_sampling_gets_torch_threads_back(tmp
 
 
 @needs_shared
-def test_a_run_saved_before_demos_name_existed_still_resumes(tmp_path):
+def test_a_run_saved_before_demos_name_or_an_algo_setting_existed_still_resumes(tmp_path):
     run = tmp_path / "run"
     Experiment(composed("algo=dapg", "iterations=1", *TINY), run).run()
     saved = json.loads((run / "config.json").read_text())
     del saved["demos"]["name"]  # as dexrl wrote it before the key existed
+    del saved["algo"]["bc_candidates"]  # likewise: the run had its default, one clone
     (run / "config.json").write_text(json.dumps(saved))
     summary = Experiment(composed("algo=dapg", "iterations=2", "resume=true", *TINY), run).run()
     assert summary["iterations"] == 2

@@ -170,8 +170,8 @@ def test_curves_of_two_methods_with_one_label_are_both_kept(tmp_path):
 
 def test_runs_that_differ_in_a_setting_are_separate_methods_named_by_it(tmp_path):
     """Two step sizes of one algorithm config are two rows (and curves), each labelled by its step size
-    alone (not by lam0 or bc_loss, which they share); an older run whose config lacks the setting is
-    labelled without it."""
+    alone (not by lam0 or bc_loss, which they share); an older run whose config lacks the setting (written
+    before it existed) ran with its default, and is labelled by that."""
     def run(folder, seed, n, step, **extra):
         write_run(tmp_path / folder, "door", "dapg_released", "shaped", seed, n=n, train=[0.5],
                   algo_config=[("lam0", 0.01), *([("step_size", step)] if step else []), *extra.items()])
@@ -179,16 +179,17 @@ def test_runs_that_differ_in_a_setting_are_separate_methods_named_by_it(tmp_path
     run("delta0.1", 0, 74, 0.1, bc_loss="mse")
     run("delta0.1", 1, 66, 0.1, bc_loss="mse")
     run("delta0.2", 0, 41, 0.2, bc_loss="mse")
-    run("older", 0, 70, None)  # no step_size, no bc_loss in its config
+    run("older", 0, 70, None, bc_loss="mse")  # no step_size in its config: the default, 0.05
     report = write_report([tmp_path], tmp_path / "report")
     rows = {r["variant"]: r for r in csv.DictReader(open(tmp_path / "report" / "table1.csv"))}
     assert {v: (r["seeds"], r["n_per_seed"]) for v, r in rows.items()} == {
-        "algo.step_size=0.1": ("2", "74.0 66.0"), "algo.step_size=0.2": ("1", "41.0"), "": ("1", "70.0")}
+        "algo.step_size=0.1": ("2", "74.0 66.0"), "algo.step_size=0.2": ("1", "41.0"),
+        "algo.step_size=0.05": ("1", "70.0")}
     md = (tmp_path / "report" / "table1.md").read_text()
     assert "| door | DAPG-released (sh, algo.step_size=0.2) | 1 | 0: 41 |" in md
     assert "| door | DAPG-released (sh, algo.step_size=0.1) | 2 | 0: 74, 1: 66 |" in md
     bands = bands_by_task(report.runs, "train/success_rate", "iterations")["door"]
-    assert sorted(k[-1] for k in bands) == ["", "algo.step_size=0.1", "algo.step_size=0.2"]
+    assert sorted(k[-1] for k in bands) == ["algo.step_size=0.05", "algo.step_size=0.1", "algo.step_size=0.2"]
 
 
 def test_a_method_keeps_one_label_on_every_task(tmp_path):

@@ -35,7 +35,7 @@ from ..demos import load_demos
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
 from .checkpoint import checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint
-from ..config import DemosConfig, ExperimentConfig, saved_demos_name
+from ..config import DemosConfig, ExperimentConfig, completed_algo, saved_demos_name
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
@@ -155,6 +155,8 @@ class Experiment:
         """A resumed run must be the same run: only its length and display may change."""
         saved = json.loads((self.run_dir / "config.json").read_text())
         now = json.loads(json.dumps(asdict(self.cfg)))
+        if isinstance(saved.get("algo"), dict):  # settings added since: the run had their defaults
+            saved["algo"] = json.loads(json.dumps(completed_algo(saved["algo"])))
         if not self.cfg.algo.reads_demos():  # saved before runs without demos recorded none
             saved["demos"] = now["demos"]
         elif isinstance(saved.get("demos"), dict):  # saved before demos.name existed

@@ -16,7 +16,7 @@ from typing import Optional, Union
 
 import yaml
 
-from ..config import recorded_demos_name
+from ..config import completed_algo, recorded_demos_name
 from .scalars import read_scalars
 
 CURVES = ("train/success_rate", "train/return", "eval/success_rate", "eval/return")
@@ -68,7 +68,10 @@ class Run:
         """{"algo.step_size": "0.2", ...}: the settings that change what the run learns, as text."""
         flat = {k: self.config[k] for k in VARIANT_TOP if k in self.config}
         for section in VARIANT_SECTIONS:
-            for k, v in (self.config.get(section) or {}).items():
+            values = self.config.get(section) or {}
+            if section == "algo" and isinstance(values, dict):  # settings added since: the run had their defaults
+                values = completed_algo(values)
+            for k, v in values.items():
                 flat[f"{section}.{k}"] = v
         return {k: v if isinstance(v, str) else json.dumps(v) for k, v in flat.items() if k not in IDENTITY}
 
@@ -90,8 +93,9 @@ def label_variants(runs: list[Run]) -> None:
 
     Task settings are compared among the runs of one task; the others among the
     method's runs on every task, so that a method keeps one label (one column of
-    Table I) across tasks. A setting a run's config lacks (one written before the
-    setting existed) is left out of its label."""
+    Table I) across tasks. An algo setting a run's config lacks (one written before
+    the setting existed) counts at its default, what the run did; a task or reward
+    setting it lacks is left out of its label."""
 
     settings = {id(run): run.settings() for run in runs}
 
