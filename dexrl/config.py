@@ -216,11 +216,18 @@ def completed_algo(algo: dict) -> dict:
 
 def recorded_demos_name(config: dict) -> str:
     """demos.name of a saved run; none if its algorithm read no demos (older runs recorded the default)."""
+    demos = saved_demos_name(config.get("demos") or {})
     try:
-        reads = saved_algo_config(config.get("algo") or {}).reads_demos()
+        return demos_read(config.get("algo") or {}, demos)
     except (TypeError, ValueError):
-        reads = True  # an algo section of no known family: trust what was recorded
-    return saved_demos_name(config.get("demos") or {}) if reads else "none"
+        return demos  # an algo section of no known family: trust what was recorded
+
+
+def refuse_bad_values(checks: list[tuple]) -> None:
+    """Raise for the first (ok, key, expected, got) that is not ok, naming the key and what was expected."""
+    for ok, key, expected, got in checks:
+        if not ok:
+            raise ValueError(f"{key} must be {expected}, got {got!r}")
 
 
 @dataclass

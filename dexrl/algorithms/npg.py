@@ -105,7 +105,7 @@ class PolicyGradientAgent:
             losses = behaviour_cloning(self.policy, obs, act, epochs=self.cfg.bc_epochs,
                                        batch_size=self.cfg.bc_batch_size, lr=self.cfg.bc_lr, loss_type=self.cfg.bc_loss)
             stats = rollouts() if candidates > 1 else None
-            score = (stats.success_rate, stats.mean_return) if stats else (0.0, 0.0)
+            score = (stats.success_rate, stats.mean_return) if stats is not None else (0.0, 0.0)
             clones.append((*score, losses, copy.deepcopy(self.policy.state_dict())))
         chosen = max(range(candidates), key=lambda i: clones[i][:2])
         success, mean_return, losses, state = clones[chosen]

@@ -20,7 +20,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from ..config import EvalConfig
+from ..config import EvalConfig, refuse_bad_values
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
 from ..policies import load_policy, policy_actor
@@ -39,9 +39,7 @@ def check_eval(cfg: EvalConfig) -> None:
         (cfg.threads >= 0, "threads", ">= 0 (0: all cores)", cfg.threads),
         (cfg.torch_threads >= 1, "torch_threads", ">= 1", cfg.torch_threads),
     ]
-    for ok, key, expected, got in checks:
-        if not ok:
-            raise ValueError(f"{key} must be {expected}, got {got!r}")
+    refuse_bad_values(checks)
     if cfg.grid.mass or cfg.grid.size:  # a grid axis not given is the task's one fixed scale
         cfg.grid.mass or _fixed("task.mass_scale", cfg.task.mass_scale)
         cfg.grid.size or _fixed("task.size_scale", cfg.task.size_scale)

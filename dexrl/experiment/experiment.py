@@ -35,7 +35,7 @@ from ..demos import load_demos
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
 from .checkpoint import checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint
-from ..config import DemosConfig, ExperimentConfig, completed_algo, saved_demos_name
+from ..config import DemosConfig, ExperimentConfig, completed_algo, refuse_bad_values, saved_demos_name
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
@@ -75,9 +75,7 @@ def validate(cfg: ExperimentConfig) -> None:
         (cfg.demos.source in ("file", "none"), "demos.source", "file or none", cfg.demos.source),
     ]
     checks += algorithm_checks(cfg.algo)  # each algorithm family checks its own values
-    for ok, key, expected, got in checks:
-        if not ok:
-            raise ValueError(f"{key} must be {expected}, got {got!r}")
+    refuse_bad_values(checks)
 
 
 def claim_run_folder(run_dir: Path) -> IO:
