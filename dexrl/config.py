@@ -137,6 +137,7 @@ class PolicyGradientConfig:
     step_rule: str = "eq4"  # eq4: sqrt(delta / g'F^-1 g) (paper and mjrl); kl: sqrt(2 delta / ...)
     damping: float = 1e-4
     cg_iters: int = 10
+    cg_init: str = "zero"  # zero: CG from x0 = 0 (spec, mjrl 2018); gradient: from x0 = g (later mjrl)
     gamma: float = 0.995
     gae_lambda: float = 0.97
     # demo term of eq. 6 (lam0 = 0: NPG)

@@ -97,6 +97,36 @@ def test_cg_zero_rhs_returns_zeros_without_calling_Avp():
     assert torch.equal(x, torch.zeros(5, dtype=DTYPE))
 
 
+def test_cg_from_a_start_takes_one_hand_computed_step_then_converges():
+    """x0 = b (mjrl's later cg_solve with x_0=g): one iteration is x0 + α r0, r0 = b - A x0."""
+    torch.manual_seed(1)
+    Q = torch.randn(6, 6, dtype=DTYPE)
+    A = Q.T @ Q + torch.eye(6, dtype=DTYPE)
+    b = torch.randn(6, dtype=DTYPE)
+    r0 = b - A @ b
+    one = conjugate_gradient(lambda v: A @ v, b, iters=1, x0=b)
+    torch.testing.assert_close(one, b + (r0 @ r0) / (r0 @ A @ r0) * r0, atol=1e-12, rtol=0)
+    full = conjugate_gradient(lambda v: A @ v, b, iters=50, residual_tol=1e-20, x0=b)
+    torch.testing.assert_close(full, torch.linalg.solve(A, b), atol=1e-6, rtol=0)
+    solution = torch.linalg.solve(A, b)
+    assert torch.equal(conjugate_gradient(lambda v: A @ v, b, x0=solution), solution)  # r0 = 0: no iteration
+
+
+def test_cg_init_gradient_steps_along_one_cg_iteration_from_g(problem):
+    pi, obs, objective, kl_fn, (mu_old, ls_old) = problem
+    damping, delta = 1e-4, 1e-3
+    F = exact_fisher(pi, obs, mu_old, ls_old) + damping * torch.eye(10, dtype=DTYPE)
+    g = flat_grad(objective(), pi.parameters()).detach()
+    r0 = g - F @ g
+    x = g + (r0 @ r0) / (r0 @ F @ r0) * r0
+    expected = math.sqrt(delta / (g @ x)) * x
+    step, info = take_step(pi, kl_fn, g, step_size=delta, damping=damping, cg_iters=1, cg_init="gradient")
+    assert not info["skipped"]
+    torch.testing.assert_close(step, expected, atol=1e-9, rtol=1e-7)
+    with pytest.raises(ValueError, match="cg_init must be 'zero' or 'gradient', got 'ones'"):
+        NaturalGradient(pi.parameters(), step_size=delta, cg_init="ones")
+
+
 @pytest.mark.parametrize("delta", [1e-2, 1e-4])
 def test_step_matches_direct_solve(problem, delta):
     pi, obs, objective, kl_fn, (mu_old, ls_old) = problem

@@ -46,6 +46,7 @@ class PolicyGradientAgent:
             (cfg.bc_loss in ("nll", "mse"), "algo.bc_loss", "nll or mse", cfg.bc_loss),
             (cfg.weighting in ("paper", "constant"), "algo.weighting", "paper or constant", cfg.weighting),
             (cfg.step_rule in ("eq4", "kl"), "algo.step_rule", "eq4 or kl", cfg.step_rule),
+            (cfg.cg_init in ("zero", "gradient"), "algo.cg_init", "zero or gradient", cfg.cg_init),
             (0 < cfg.gamma <= 1 and 0 <= cfg.gae_lambda <= 1, "algo.gamma/gae_lambda",
              "gamma in (0, 1], gae_lambda in [0, 1]", (cfg.gamma, cfg.gae_lambda)),
             (cfg.lam0 >= 0 and 0 < cfg.lam1 <= 1, "algo.lam0/lam1", "lam0 >= 0, lam1 in (0, 1]", (cfg.lam0, cfg.lam1)),
@@ -78,7 +79,7 @@ class PolicyGradientAgent:
                        average_gae=False)
         self.loss = DAPGLoss(self.actor, weighting=cfg.weighting, lam0=cfg.lam0, lam1=cfg.lam1)
         self.optimizer = NaturalGradient(self.policy.parameters(), step_size=cfg.step_size, damping=cfg.damping,
-                                         cg_iters=cfg.cg_iters, step_rule=cfg.step_rule)
+                                         cg_iters=cfg.cg_iters, step_rule=cfg.step_rule, cg_init=cfg.cg_init)
         self.iteration = 0  # RL updates made: k in lam1^k
 
     # -- behaviour cloning -----------------------------------------------------

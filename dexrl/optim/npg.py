@@ -27,21 +27,22 @@ def conjugate_gradient(
     b: Tensor,
     iters: int = 10,
     residual_tol: float = 1e-10,
+    x0: Tensor | None = None,
 ) -> Tensor:
     """Solve A x = b for symmetric positive-definite A given only x ↦ A x.
 
-    Starts from x₀ = 0 and stops early once r·r <= ``residual_tol`` · b·b, so
-    b = 0 returns zeros without calling ``Avp``. The tolerance is relative, so
+    Starts from ``x0`` (default 0: then b = 0 returns zeros without calling ``Avp``)
+    and stops early once r·r <= ``residual_tol`` · b·b. The tolerance is relative, so
     c·b gives c·x for any scale c: mjrl's ``cg_solve`` stops at an absolute
     r·r < 1e-10, which returns x = 0 (no step at all) for any b with b·b < 1e-10,
     e.g. DAPG's demo term alone once its weight λ0 λ1^k has decayed.
     A is never formed: for a policy it would be n_params² entries.
     """
-    x = torch.zeros_like(b)
-    r = b.clone()  # residual b - A x, with x = 0
+    x = torch.zeros_like(b) if x0 is None else x0.clone()
+    r = b.clone() if x0 is None else b - Avp(x)  # residual b - A x
     p = r.clone()  # search direction
     rdotr = r @ r
-    stop = residual_tol * rdotr
+    stop = residual_tol * (b @ b)
     for _ in range(iters):
         if rdotr <= stop:
             break
@@ -93,6 +94,12 @@ class NaturalGradient:
 
     ``damping`` adds damping·v to every Fisher-vector product, keeping F
     positive definite when the sample Fisher is (near) singular.
+
+    ``cg_init``: where CG starts. ``"zero"`` (default): x₀ = 0, as in the spec and
+    mjrl's ``cg_solve`` of 2018, which ignored its ``x_0`` argument; ``"gradient"``:
+    x₀ = g, as mjrl's later ``cg_solve`` does with the ``x_0=g`` its NPG and DAPG
+    pass. Ten CG iterations are far from F⁻¹g on a policy's Fisher, so the start
+    changes the direction taken (docs/algorithms.md).
     """
 
     def __init__(
@@ -103,9 +110,12 @@ class NaturalGradient:
         cg_iters: int = 10,
         step_rule: Literal["eq4", "kl"] = "eq4",
         residual_tol: float = 1e-10,
+        cg_init: Literal["zero", "gradient"] = "zero",
     ):
         if step_rule not in ("eq4", "kl"):
             raise ValueError(f"step_rule must be 'eq4' or 'kl', got {step_rule!r}")
+        if cg_init not in ("zero", "gradient"):
+            raise ValueError(f"cg_init must be 'zero' or 'gradient', got {cg_init!r}")
         if step_size <= 0:
             raise ValueError(f"step_size must be > 0, got {step_size}")
         self.params = [p for p in params if p.requires_grad]
@@ -114,6 +124,7 @@ class NaturalGradient:
         self.cg_iters = cg_iters
         self.step_rule = step_rule
         self.residual_tol = residual_tol
+        self.cg_init = cg_init
         self._numel = sum(p.numel() for p in self.params)
 
     def _gradient(self, surrogate: Tensor) -> Tensor:
@@ -170,7 +181,8 @@ class NaturalGradient:
             return skip("non-finite gradient")
 
         Fvp = self.fisher_vector_product(kl_fn)
-        x = conjugate_gradient(Fvp, g, iters=self.cg_iters, residual_tol=self.residual_tol)
+        x0 = g if self.cg_init == "gradient" else None
+        x = conjugate_gradient(Fvp, g, iters=self.cg_iters, residual_tol=self.residual_tol, x0=x0)
         if not torch.isfinite(x).all():
             return skip("non-finite natural gradient (CG)")
         gFg = (g @ x).item()  # ≈ gᵀF⁻¹g
