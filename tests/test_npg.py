@@ -109,7 +109,7 @@ def test_cg_from_a_start_takes_one_hand_computed_step_then_converges():
     full = conjugate_gradient(lambda v: A @ v, b, iters=50, residual_tol=1e-20, x0=b)
     torch.testing.assert_close(full, torch.linalg.solve(A, b), atol=1e-6, rtol=0)
     solution = torch.linalg.solve(A, b)
-    assert torch.equal(conjugate_gradient(lambda v: A @ v, b, x0=solution), solution)  # r0 = 0: no iteration
+    assert torch.equal(conjugate_gradient(lambda v: A @ v, b, x0=solution), solution)  # r0 ≈ 0, below the stop: no iteration
 
 
 def test_cg_init_gradient_steps_along_one_cg_iteration_from_g(problem):
