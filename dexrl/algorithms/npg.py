@@ -23,7 +23,8 @@ from torchrl.objectives.value.functional import reward2go
 from ..collectors import EpisodeStats
 from ..config import PolicyGradientConfig
 from ..losses import DAPGLoss, behaviour_cloning, gaussian_kl, set_normalisation_from_demos
-from ..optim.npg import NaturalGradient
+from ..losses.dapg import WEIGHTINGS
+from ..optim.npg import CG_INITS, STEP_RULES, NaturalGradient
 from ..policies import GaussianMLP, make_actor, policy_record
 from ..policies.value import ValueBaseline, ValueFitter, make_value_module
 
@@ -44,9 +45,9 @@ class PolicyGradientAgent:
         return [
             (cfg.step_size > 0, "algo.step_size", "> 0", cfg.step_size),
             (cfg.bc_loss in ("nll", "mse"), "algo.bc_loss", "nll or mse", cfg.bc_loss),
-            (cfg.weighting in ("paper", "constant"), "algo.weighting", "paper or constant", cfg.weighting),
-            (cfg.step_rule in ("eq4", "kl"), "algo.step_rule", "eq4 or kl", cfg.step_rule),
-            (cfg.cg_init in ("zero", "gradient"), "algo.cg_init", "zero or gradient", cfg.cg_init),
+            (cfg.weighting in WEIGHTINGS, "algo.weighting", " or ".join(WEIGHTINGS), cfg.weighting),
+            (cfg.step_rule in STEP_RULES, "algo.step_rule", " or ".join(STEP_RULES), cfg.step_rule),
+            (cfg.cg_init in CG_INITS, "algo.cg_init", " or ".join(CG_INITS), cfg.cg_init),
             (0 < cfg.gamma <= 1 and 0 <= cfg.gae_lambda <= 1, "algo.gamma/gae_lambda",
              "gamma in (0, 1], gae_lambda in [0, 1]", (cfg.gamma, cfg.gae_lambda)),
             (cfg.lam0 >= 0 and 0 < cfg.lam1 <= 1, "algo.lam0/lam1", "lam0 >= 0, lam1 in (0, 1]", (cfg.lam0, cfg.lam1)),

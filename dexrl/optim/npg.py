@@ -19,7 +19,10 @@ from typing import Callable, Iterable, Literal
 import torch
 from torch import Tensor
 
-__all__ = ["conjugate_gradient", "flat_grad", "NaturalGradient"]
+__all__ = ["CG_INITS", "STEP_RULES", "conjugate_gradient", "flat_grad", "NaturalGradient"]
+
+STEP_RULES = ("eq4", "kl")  # NaturalGradient's step_rule values
+CG_INITS = ("zero", "gradient")  # and its cg_init values
 
 
 def conjugate_gradient(
@@ -112,9 +115,9 @@ class NaturalGradient:
         residual_tol: float = 1e-10,
         cg_init: Literal["zero", "gradient"] = "zero",
     ):
-        if step_rule not in ("eq4", "kl"):
+        if step_rule not in STEP_RULES:
             raise ValueError(f"step_rule must be 'eq4' or 'kl', got {step_rule!r}")
-        if cg_init not in ("zero", "gradient"):
+        if cg_init not in CG_INITS:
             raise ValueError(f"cg_init must be 'zero' or 'gradient', got {cg_init!r}")
         if step_size <= 0:
             raise ValueError(f"step_size must be > 0, got {step_size}")
