@@ -116,11 +116,11 @@ def test_table_one_has_the_known_medians_spreads_and_hours(report):
     assert (hammer["seeds"], hammer["in_progress"], hammer["n_median"], hammer["hours_median"]) == ("2", "1", "inf",
                                                                                                   "inf")
     md = (out / "table1.md").read_text()
-    assert ("| Task | DAPG (sp) N | DAPG (sp) Hours | DAPG (sp, expert demos) N | DAPG (sp, expert demos) Hours "
-            "| NPG (sh) N | NPG (sh) Hours | NPG (sp) N | NPG (sp) Hours |") in md
-    assert "| door | 44 (40–∞) | 4.89 | 12 | 1.33 | 148 (146–150) | 16.44 | – | – |" in md
-    assert "| hammer | – | – | – | – | – | – | ∞ (∞–∞) | ∞ |" in md
-    assert "| pen | 30 | 1.67 | – | – | – | – | – | – |" in md
+    assert "| Method | hammer N | hammer Hours | door N | door Hours | pen N | pen Hours |" in md
+    assert "| DAPG (sp) | – | – | 44 (40–∞) | 4.89 | 30 | 1.67 |" in md
+    assert "| DAPG (sp, expert demos) | – | – | 12 | 1.33 | – | – |" in md
+    assert "| NPG (sh) | – | – | 148 (146–150) | 16.44 | – | – |" in md
+    assert "| NPG (sp) | ∞ (∞–∞) | ∞ | – | – | – | – |" in md
     # beside each row, the paper's N for the same task, algorithm and reward
     assert (dapg["paper_n"], npg["paper_n"], hammer["paper_n"]) == ("42.0", "146.0", "inf")
     assert "| door | DAPG (sp) | 3 | 0: 40, 1: 44, 2: ∞ | 44 | 0.50 | 0 | 42 |" in md

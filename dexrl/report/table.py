@@ -121,6 +121,8 @@ def n_cell(row: Row) -> str:
 
 
 def to_markdown(rows: list[Row]) -> str:
+    """Table I with one line per method and an N and Hours column per task (the paper's table, transposed:
+    a sweep of many variants stays readable), then one line per task x method with each seed's N."""
     algo_order = {a: i for i, a in enumerate(ALGO_LABELS)}
     methods = sorted({(algo_order.get(r.algo, len(algo_order)), r.algo, r.reward, not r.paper_demos, r.demos,
                        r.variant, r.method) for r in rows})  # the paper's demos first
@@ -129,11 +131,11 @@ def to_markdown(rows: list[Row]) -> str:
     lines = ["# Table I: iterations N to 90 % success and robot hours", "",
              "N: median over seeds (min–max) of the first iteration whose sampled trajectories succeed at least "
              "90 % of the time; ∞: never. Hours: N × trajectories × horizon × 0.01 s / 3600.", ""]
-    header = ["Task"] + [f"{m} {col}" for *_, m in methods for col in ("N", "Hours")]
+    header = ["Method"] + [f"{task} {col}" for task in tasks for col in ("N", "Hours")]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for task in tasks:
-        cells = [task]
-        for _, algo, reward, _, demos, variant, _ in methods:
+    for _, algo, reward, _, demos, variant, method in methods:
+        cells = [method]
+        for task in tasks:
             r = cell.get((task, algo, reward, demos, variant))
             cells += [n_cell(r), fmt(median(r.hours), 2)] if r else ["–", "–"]
         lines.append("| " + " | ".join(cells) + " |")
