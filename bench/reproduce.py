@@ -31,8 +31,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 # experiment -> (task, [(algo, reward, demos)], iterations); demos: a conf/demos option
 EXPERIMENTS = {
-    # the released code's DAPG with the shaped reward (what it actually ran); paper: N = 42
-    "door-dapg-shaped": ("door", [("dapg_released", "shaped", "human")], 50),
+    # the main job: the released code's DAPG with a narrower clone and a larger step, shaped reward; paper: N = 42
+    "door-dapg-shaped": ("door", [("dapg_tuned", "shaped", "human")], 50),
+    # the released code's DAPG (with dapg_released's step) and the shaped reward, what the released code ran
+    "door-dapg-shaped-released": ("door", [("dapg_released", "shaped", "human")], 50),
     # the paper's DAPG with the sparse reward (its Table I setting); paper: N = 42
     "door-dapg-sparse": ("door", [("dapg", "sparse", "human")], 50),
     # the released code's DAPG with the sparse reward: its constant demo weight keeps cloning until the

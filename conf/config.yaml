@@ -2,7 +2,7 @@
 defaults:
   - experiment_schema
   - task: door
-  - algo: dapg_released  # the released code's DAPG: closest to the paper's N on door here (docs/results.md)
+  - algo: dapg_tuned  # the released code's DAPG, narrower clone, larger step: the paper's N on door here (docs/results.md)
   - reward: shaped
   - demos: human
   - _self_

@@ -50,11 +50,14 @@ def test_the_reports_algorithm_families_are_the_agents():
 
 
 def test_defaults():
-    """The main job is DAPG as released on door with the shaped reward; algo=dapg is the paper's."""
+    """The main job is DAPG-tuned on door with the shaped reward; algo=dapg is the paper's."""
     cfg = composed()
-    assert (cfg.task.name, cfg.algo.name, cfg.reward.type) == ("door", "dapg_released", "shaped")
+    assert (cfg.task.name, cfg.algo.name, cfg.reward.type) == ("door", "dapg_tuned", "shaped")
     assert cfg.trajectories_per_iter == 200 and cfg.eval.episodes == 100
-    released = cfg.algo
+    tuned = cfg.algo
+    assert (tuned.weighting, tuned.lam0, tuned.bc_loss, tuned.bc_epochs, tuned.step_size) == ("constant", 0.01, "nll",
+                                                                                             30, 0.5)
+    released = composed("algo=dapg_released").algo
     assert (released.weighting, released.lam0, released.bc_loss, released.step_size) == ("constant", 0.01, "mse", 0.2)
     a = composed("algo=dapg").algo
     assert (a.lam0, a.lam1, a.weighting, a.step_size, a.gamma, a.gae_lambda) == (0.1, 0.95, "paper", 0.05, 0.995, 0.97)

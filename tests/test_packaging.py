@@ -45,4 +45,4 @@ def test_installed_wheel_composes_the_main_job(wheel, tmp_path):
     assert done.returncode == 0, done.stderr
     first, rest = done.stdout.split("\n", 1)
     assert first.startswith(str(site)), "the test must import the wheel's dexrl, not the checkout's"
-    assert "name: pen" in rest and "name: dapg_released" in rest
+    assert "name: pen" in rest and "name: dapg_tuned" in rest

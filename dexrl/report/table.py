@@ -18,8 +18,8 @@ from .runs import Run
 
 STEP_SECONDS = 0.01
 TASK_ORDER = ("relocate", "hammer", "door", "pen")  # the paper's rows
-ALGO_LABELS = {"dapg": "DAPG", "dapg_released": "DAPG-released", "npg": "NPG", "bc": "BC", "bc_rl": "BC+RL",
-               "ddpg": "DDPG", "ddpgfd": "DDPGfD"}
+ALGO_LABELS = {"dapg": "DAPG", "dapg_released": "DAPG-released", "dapg_tuned": "DAPG-tuned", "npg": "NPG", "bc": "BC",
+               "bc_rl": "BC+RL", "ddpg": "DDPG", "ddpgfd": "DDPGfD"}
 # the paper's Table I, (task, algo, reward) -> N (inf: never); its RL is NPG
 PAPER_N = {
     ("relocate", "dapg", "sparse"): 52, ("relocate", "npg", "shaped"): 880, ("relocate", "npg", "sparse"): math.inf,
