@@ -144,6 +144,18 @@ def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
         assert reason.split(" (")[0] in html
 
 
+def test_a_run_resumed_for_more_iterations_is_in_progress_not_finished(tmp_path):
+    """resume=true iterations=150 on a run that ended at 100 rewrites config.json; until it ends again its
+    summary.json is the earlier end's, and the report must not count that as the run's N."""
+    run = write_run(tmp_path, "door", "dapg", "sparse", 0, n=None, train=[0.5] * 120)
+    config = json.loads((run / "config.json").read_text())
+    assert read_run(run).finished
+    (run / "config.json").write_text(json.dumps({**config, "iterations": 150}))
+    resumed = read_run(run)
+    assert not resumed.finished
+    assert (resumed.iterations_done, resumed.iterations_planned) == (120, 150)
+
+
 def test_curves_are_the_mean_and_spread_over_seeds(sweep):
     runs = [read_run(sweep / "door-dapg-sparse" / f"seed{k}") for k in range(3)]
     b = band(runs, "train/success_rate")

@@ -1,7 +1,7 @@
 """A training run folder read offline: its config, summary and metrics, or why it cannot be read.
 
     finished     summary.json, written when the run ends
-    in progress  no summary.json yet: the metrics so far
+    in progress  no summary.json yet, or one from before the run was resumed for more iterations: the metrics so far
     skipped      a broken summary.json, no readable config, or a failed sweep job (error.txt)
 
 Runs of one task, algorithm, reward and demos that differ in a setting which
@@ -82,10 +82,7 @@ class Run:
 
     @property
     def iterations_planned(self) -> Optional[int]:
-        if self.finished:
-            return self.summary["iterations"]
-        rl = _get(self.config, "algo.rl")
-        return 0 if rl is False else _get(self.config, "iterations")
+        return self.summary["iterations"] if self.finished else _planned(self.config)
 
 
 def label_variants(runs: list[Run]) -> None:
@@ -152,6 +149,11 @@ def _read_summary(path: Path) -> tuple[Optional[dict], Optional[str]]:
     return summary, None
 
 
+def _planned(config: dict) -> Optional[int]:
+    """The iteration the config's run ends at (behaviour cloning alone: 0); None if it does not say."""
+    return 0 if _get(config, "algo.rl") is False else _get(config, "iterations")
+
+
 def _is_count(x) -> bool:
     return isinstance(x, int) and not isinstance(x, bool) and x >= 0
 
@@ -190,6 +192,8 @@ def read_run(path: Path) -> Union[Run, Skipped]:
         message = (failure.read_text(errors="replace").splitlines() or ["(no message)"])[0]
         return Skipped(path, f"failed: {message}")
     config, why = _read_config(path)
+    if summary is not None and _planned(config or {}) not in (None, summary["iterations"]):
+        summary = None  # resume=true with more iterations: the summary is of the run's earlier end
     fields = {"task": "task.name", "algo": "algo.name", "reward": "reward.type", "seed": "seed"}
     identity = {k: (summary or {}).get(k, _get(config or {}, dotted)) for k, dotted in fields.items()}
     missing = [k for k, v in identity.items() if v is None]
