@@ -237,6 +237,17 @@ def test_pngs_are_real_images_of_one_panel_per_task(report):
             assert np.asarray(image.convert("L")).std() > 10
 
 
+def test_long_legend_labels_wrap_under_their_panel_and_the_figure_grows_to_hold_them(tmp_path):
+    """Variants named by three settings make labels of about 70 characters: each wraps onto two lines, and
+    the figure is 20 px taller per extra line instead of clipping the legend or squeezing the panel."""
+    for seed, (epochs, loss, step) in enumerate([(30, "nll", 0.5), (5, "mse", 0.2)]):
+        write_run(tmp_path / "runs", "door", "dapg", "sparse", seed, n=40, train=[0.5, 0.95], evals=[0.0, 1.0],
+                  algo_config=[("bc_epochs", epochs), ("bc_loss", loss), ("step_size", step)])
+    write_report([tmp_path / "runs"], tmp_path / "out")
+    with Image.open(tmp_path / "out" / "success_rate_vs_iterations.png") as image:
+        assert image.size == (450, 2 * 320 + 20 * (2 * 2 + 1))
+
+
 def test_html_is_self_contained_with_configs_a_click_away(report):
     result, out = report
     html = (out / "report.html").read_text()

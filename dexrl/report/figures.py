@@ -1,6 +1,7 @@
 """Figures as PNG through matplotlib's object API (the Agg canvas, no display): learning curves with one
 panel per task, and the robustness heatmap."""
 
+import textwrap
 from pathlib import Path
 from typing import Optional
 
@@ -14,7 +15,8 @@ from .runs import Run
 from .table import TASK_ORDER, method_label
 
 PANEL_INCHES = (4.5, 3.2)  # one task's panel
-LEGEND_LINE_INCHES = 0.2  # per legend entry under the panels (plus one line of margin)
+LEGEND_LINE_INCHES = 0.2  # per legend line under the panels (plus one line of margin)
+LEGEND_LINE_CHARS = 60  # a longer label (a variant's settings) wraps, so that it fits under its panel
 DPI = 100
 ROWS = (("train", "sampled policy"), ("eval", "mean policy"))
 METRICS = {"success_rate": "success rate", "return": "return"}
@@ -38,17 +40,23 @@ def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optiona
         return None
     methods = sorted({m for bands in rows for by_method in bands.values() for m in by_method})
     colors = method_colors(methods)
-    entries = max(len({m for bands in rows for m in bands.get(t, {})}) for t in tasks)
-    height = PANEL_INCHES[1] * len(ROWS) + LEGEND_LINE_INCHES * (entries + 1)
+    labels: dict[str, dict[tuple, str]] = {t: {} for t in tasks}  # task: {method: its legend label}
+    for bands in rows:
+        for task in tasks:
+            for method, b in bands.get(task, {}).items():
+                text = f"{method_label(*method)}, {b.label()}"
+                labels[task].setdefault(method, "\n".join(textwrap.wrap(text, LEGEND_LINE_CHARS)))
+    legend_lines = max(sum(label.count("\n") + 1 for label in labels[t].values()) for t in tasks)
+    height = PANEL_INCHES[1] * len(ROWS) + LEGEND_LINE_INCHES * (legend_lines + 1)
     fig = Figure(figsize=(PANEL_INCHES[0] * len(tasks), height), dpi=DPI, layout="constrained")
     axes = fig.subplots(len(ROWS), len(tasks), squeeze=False)
-    legends: dict[str, dict[tuple, tuple]] = {t: {} for t in tasks}  # task: {method: (line, label)}
+    handles: dict[str, dict[tuple, object]] = {t: {} for t in tasks}  # task: {method: its line}
     for (_, policy), bands, row_axes in zip(ROWS, rows, axes):
         for task, ax in zip(tasks, row_axes):
             for method, b in bands.get(task, {}).items():
                 (line,) = ax.plot(b.x, b.mean, color=colors[method],
                                   marker="o" if len(b.x) < 30 else None, markersize=3)
-                legends[task].setdefault(method, (line, f"{method_label(*method)}, {b.label()}"))
+                handles[task].setdefault(method, line)
                 ax.fill_between(b.x, b.low, b.high, color=colors[method], alpha=0.2, linewidth=0)
             ax.set_title(f"{task}: {policy}")
             ax.set_xlabel(AXES[x])
@@ -62,8 +70,9 @@ def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optiona
             if task not in bands:
                 ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes)
     for task, ax in zip(tasks, axes[-1]):  # one legend per task, under its column, clear of the curves
-        lines, labels = zip(*legends[task].values())  # every task listed has a curve in some row
-        ax.legend(lines, labels, fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.22), frameon=False)
+        methods_here = list(handles[task])  # every task listed has a curve in some row
+        ax.legend([handles[task][m] for m in methods_here], [labels[task][m] for m in methods_here],
+                  fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.22), frameon=False)
     fig.savefig(path, dpi=DPI)
     return path
 
