@@ -23,6 +23,7 @@ from torchrl.objectives.value.functional import reward2go
 from ..collectors import EpisodeStats
 from ..config import PolicyGradientConfig
 from ..losses import DAPGLoss, behaviour_cloning, gaussian_kl, set_normalisation_from_demos
+from ..losses.bc import LOSS_TYPES
 from ..losses.dapg import WEIGHTINGS
 from ..optim.npg import CG_INITS, STEP_RULES, NaturalGradient
 from ..policies import GaussianMLP, make_actor, policy_record
@@ -44,7 +45,7 @@ class PolicyGradientAgent:
         """(ok, key, expected, got) for each value of the family."""
         return [
             (cfg.step_size > 0, "algo.step_size", "> 0", cfg.step_size),
-            (cfg.bc_loss in ("nll", "mse"), "algo.bc_loss", "nll or mse", cfg.bc_loss),
+            (cfg.bc_loss in LOSS_TYPES, "algo.bc_loss", " or ".join(LOSS_TYPES), cfg.bc_loss),
             (cfg.weighting in WEIGHTINGS, "algo.weighting", " or ".join(WEIGHTINGS), cfg.weighting),
             (cfg.step_rule in STEP_RULES, "algo.step_rule", " or ".join(STEP_RULES), cfg.step_rule),
             (cfg.cg_init in CG_INITS, "algo.cg_init", " or ".join(CG_INITS), cfg.cg_init),

@@ -116,9 +116,9 @@ class NaturalGradient:
         cg_init: Literal["zero", "gradient"] = "zero",
     ):
         if step_rule not in STEP_RULES:
-            raise ValueError(f"step_rule must be 'eq4' or 'kl', got {step_rule!r}")
+            raise ValueError(f"step_rule must be {' or '.join(map(repr, STEP_RULES))}, got {step_rule!r}")
         if cg_init not in CG_INITS:
-            raise ValueError(f"cg_init must be 'zero' or 'gradient', got {cg_init!r}")
+            raise ValueError(f"cg_init must be {' or '.join(map(repr, CG_INITS))}, got {cg_init!r}")
         if step_size <= 0:
             raise ValueError(f"step_size must be > 0, got {step_size}")
         self.params = [p for p in params if p.requires_grad]
