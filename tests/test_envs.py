@@ -93,8 +93,29 @@ def test_same_seed_same_trajectories_other_seed_differs():
     assert not torch.allclose(a["observation"][0, 0], a["observation"][1, 0])
 
 
-def test_episodes_do_not_depend_on_num_envs_or_threads():
-    """Simulation i's episodes are fixed by the seed, whatever else runs beside it."""
+def test_episodes_do_not_depend_on_num_envs():
+    """Simulation i's episodes are fixed by the seed and i, not by how many simulations run beside it."""
+    actions = random_actions(make_env("door", 3), 210)  # past the horizon: the partial reset's draw too
+    two = drive(make_env("door", 2, seed=5, threads=1), actions[:, :2])
+    three = drive(make_env("door", 3, seed=5, threads=1), actions)
+    assert torch.equal(two["observation"], three["observation"][:2])
+    assert not torch.equal(three["observation"][2], three["observation"][1])
+
+
+@pytest.mark.parametrize("task,horizon", [("relocate", 200), ("door", 200), ("hammer", 200), ("pen", 100)])
+def test_an_episode_without_termination_lasts_the_papers_horizon(task, horizon):
+    env = make_env(task, num_envs=2, seed=0, threads=1)
+    out = drive(env, torch.zeros(horizon + 3, *env.action_spec.shape))
+    done, truncated, terminated = (out[key][..., 0] for key in ("done", "truncated", "terminated"))
+    for i in range(2):
+        if not terminated[i, :horizon].any():  # a dropped pen ends earlier
+            assert torch.nonzero(done[i]).flatten().tolist()[0] == horizon - 1
+            assert truncated[i, horizon - 1] and not done[i, : horizon - 1].any()
+            assert out["step_count"][i, horizon - 1, 0] == horizon
+
+
+def test_episodes_do_not_depend_on_threads():
+    """Simulation i's episodes are fixed by the seed, whatever the number of MuJoCo threads."""
     actions = random_actions(make_env("hammer", 2), 20)
     two = drive(make_env("hammer", 2, seed=5, threads=1), actions)
     also = drive(make_env("hammer", 2, seed=5, threads=2), actions)
@@ -134,19 +155,41 @@ def test_partial_reset_keeps_the_others_running():
     assert (out["reward"][..., 0][drops] < -4).all()  # the -5 drop penalty
 
 
-def test_reset_randomisation_ranges():
-    env = make_env("relocate", num_envs=64, seed=1)
+# ../shared/spec/ADROIT.md, "Initial-state randomisation": (field, body or site, component) -> (low, high)
+SPEC_RANDOMISATION = {
+    "relocate": {("body_pos", "Object", 0): (-0.15, 0.15), ("body_pos", "Object", 1): (-0.15, 0.3),
+                 ("site_pos", "target", 0): (-0.2, 0.2), ("site_pos", "target", 1): (-0.2, 0.2),
+                 ("site_pos", "target", 2): (0.15, 0.35)},
+    "door": {("body_pos", "frame", 0): (-0.3, -0.2), ("body_pos", "frame", 1): (0.25, 0.35),
+             ("body_pos", "frame", 2): (0.252, 0.35)},
+    "hammer": {("body_pos", "nail_board", 2): (0.1, 0.25)},
+    "pen": {("euler", "target", 0): (-1.0, 1.0), ("euler", "target", 1): (-1.0, 1.0),
+            ("euler", "target", 2): (0.0, 0.0)},
+}
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_reset_randomisation_ranges(task):
+    """Every randomised model field lands in the spec's range, spread over it, redrawn at the next reset."""
+    from dexrl.envs.rotations import quat2euler
+
+    env = make_env(task, num_envs=256, seed=1, threads=1)
+
+    def drawn(field, name, component):
+        if field == "euler":
+            return quat2euler(env._fields["body_quat"][:, env.task.body(name)])[:, component]
+        index = env.task.body(name) if field == "body_pos" else env.task.site(name)
+        return env._fields[field][:, index, component].copy()
+
     env.reset()
-    obj = env._fields["body_pos"][:, env.task.obj]
-    target = env._fields["site_pos"][:, env.task.target]
-    assert (obj[:, 0] >= -0.15).all() and (obj[:, 0] <= 0.15).all()
-    assert (obj[:, 1] >= -0.15).all() and (obj[:, 1] <= 0.3).all()
-    assert (target[:, 2] >= 0.15).all() and (target[:, 2] <= 0.35).all()
-    assert obj[:, 0].std() > 0.05
-    door = make_env("door", num_envs=64, seed=1)
-    door.reset()
-    frame = door._fields["body_pos"][:, door.task.body("frame")]
-    assert (frame[:, 2] >= 0.252).all() and (frame[:, 2] <= 0.35).all()
+    first = {key: drawn(*key) for key in SPEC_RANDOMISATION[task]}
+    env.reset()
+    for key, (low, high) in SPEC_RANDOMISATION[task].items():
+        values = first[key]
+        assert values.min() >= low - 1e-9 and values.max() <= high + 1e-9, key
+        if high > low:  # uniform over the range: it reaches near both ends, and a new reset draws anew
+            assert values.min() < low + 0.05 * (high - low) and values.max() > high - 0.05 * (high - low), key
+            assert not np.allclose(drawn(*key), values), key
 
 
 def test_mass_and_size_variations():
