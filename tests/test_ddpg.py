@@ -259,7 +259,9 @@ def test_two_iterations_end_to_end_and_the_policy_evaluates(tmp_path, algo, rewa
     assert isinstance(net, DeterministicMLP) and net.hidden_sizes == (16, 16)
     result = run_eval(EvalConfig(task=TaskConfig("door"), policy=str(run / "policy.pt"), episodes=2, threads=1),
                       tmp_path / "eval")
-    assert result["episodes"] == 2 and 0.0 <= result["success_rate"] <= 1.0
+    episodes = result["per_episode"]
+    assert result["episodes"] == len(episodes) == 2 and all(e["length"] == 200 for e in episodes)
+    assert result["success_rate"] == sum(e["success"] for e in episodes) / 2
 
 
 @needs_shared

@@ -118,7 +118,9 @@ def metrics(run: Path) -> dict:
 @pytest.mark.parametrize("algo", ["npg", "bc", "dapg"])
 def test_each_algorithm_runs_end_to_end(tmp_path, algo):
     run = tmp_path / algo
-    summary = Experiment(composed(f"algo={algo}", "iterations=2", *TINY), run).run()
+    from_scratch = ["algo.bc_epochs=0"] if algo == "npg" else []  # TINY's one BC epoch would make it BC + RL
+    summary = Experiment(composed(f"algo={algo}", "iterations=2", *TINY, *from_scratch), run).run()
+    assert (run / "metrics" / "scalars" / "bc").is_dir() == (algo != "npg")
     for key in ("iterations_to_90", "iterations_to_90_eval", "final_success_rate", "env_steps", "wall_time_s"):
         assert key in summary
     assert json.loads((run / "summary.json").read_text()) == summary
@@ -128,6 +130,29 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
     assert len(rows) == (3 if algo != "bc" else 1)  # iteration 0 (after BC) and every iteration
     if algo != "bc":
         assert (run / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().count("\n") == 2
+
+
+@needs_shared
+def test_a_run_from_plain_python_keeps_an_offline_wandb_run_across_a_resume(tmp_path):
+    """No Hydra: the dataclasses alone make a run; its W&B run is offline, and a resume continues the same one."""
+    from dexrl.config import DemosConfig, EvalSettings, PolicyGradientConfig, TaskConfig
+
+    def cfg(iterations, resume=False):
+        return ExperimentConfig(task=TaskConfig("door"), algo=PolicyGradientConfig(bc_epochs=1),
+                                demos=DemosConfig(path=str(DOOR_DEMOS)), eval=EvalSettings(every=1, episodes=2),
+                                iterations=iterations, trajectories_per_iter=4, num_envs=4, threads=1,
+                                checkpoint_every=1, progress=False, wandb=True, resume=resume)
+
+    run = tmp_path / "run"
+    Experiment(cfg(1), run).run()
+    (first,) = (run / "wandb").glob("offline-run-*")
+    run_id = first.name.rsplit("-", 1)[1]
+    assert (first / f"run-{run_id}.wandb").stat().st_size > 0
+    summary = Experiment(cfg(2, resume=True), run).run()
+    assert summary["iterations"] == 2
+    runs = sorted((run / "wandb").glob("offline-run-*"))
+    assert {r.name.rsplit("-", 1)[1] for r in runs} == {run_id}  # the same W&B run, for `wandb sync`
+    assert all((r / f"run-{run_id}.wandb").stat().st_size > 0 for r in runs)
 
 
 @needs_shared
