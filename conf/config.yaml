@@ -16,7 +16,7 @@ eval:
   every: 5
   episodes: 100             # the paper scores success on 100 trajectories
 checkpoint_every: 5
-resume: false
+resume: ${dexrl.sweeping:}     # a single run refuses a folder with checkpoints; a sweep (-m) resumes: finished runs are skipped
 wandb: true
 
 # run folders <task>-<algo>-<reward>[-<demos>demos]/seed<k>: -expertdemos etc. unless the demos are

@@ -1,5 +1,5 @@
 """Sweeps: the shipped launchers run jobs with their share of the cores, a failed job loses no other
-job's results, and a sweep run again with resume=true skips the runs that finished."""
+job's results, and a sweep run again skips the runs that finished."""
 
 import json
 import subprocess
@@ -92,23 +92,33 @@ def test_run_folders_keep_runs_on_different_demos_apart(overrides, folder):
 
 
 def test_joblib_sweep_keeps_the_others_results_when_a_job_fails_and_a_rerun_skips_them(tmp_path):
-    """dapg fails at start (no demo file); npg, in parallel, finishes. The rerun skips npg."""
-    args = ["task=door", "algo=npg,dapg", "demos.path=/nowhere/demos.pickle", *BUDGET]
+    """Two NPG jobs train side by side while a DAPG job fails at start (no demo file); the same
+    command run again (no resume=true) skips both finished runs and fails the DAPG job again."""
+    args = ["task=door", "algo=npg,dapg", "seed=0,1", "demos.path=/nowhere/demos.pickle", *BUDGET]
     p = sweep("hydra/launcher=parallel", *args, sweep_dir=tmp_path)
     assert p.returncode != 0
     assert "dexrl: error in" in p.stderr and "demo file /nowhere/demos.pickle does not exist" in p.stderr
-    done, failed = tmp_path / "door-npg-shaped" / "seed0", tmp_path / "door-dapg-shaped" / "seed0"
-    summary = json.loads((done / "summary.json").read_text())
-    assert summary["iterations"] == 1 and summary["env_steps"] == 2 * 200
-    assert json.loads((done / "config.json").read_text())["threads"] == threads_per_job(-1)
-    assert (failed / "error.txt").read_text().startswith("demo file /nowhere/demos.pickle does not exist\n")
-    assert not (failed / "summary.json").exists()
+    done = [tmp_path / "door-npg-shaped" / f"seed{k}" for k in (0, 1)]
+    summaries = [json.loads((d / "summary.json").read_text()) for d in done]
+    assert [(s["iterations"], s["env_steps"]) for s in summaries] == [(1, 2 * 200)] * 2
+    assert all(json.loads((d / "config.json").read_text())["threads"] == threads_per_job(-1) for d in done)
+    for k in (0, 1):
+        failed = tmp_path / "door-dapg-shaped" / f"seed{k}"
+        assert (failed / "error.txt").read_text().startswith("demo file /nowhere/demos.pickle does not exist\n")
+        assert not (failed / "summary.json").exists()
 
-    saved = (done / "summary.json").read_text()
-    again = sweep(*args, "resume=true", sweep_dir=tmp_path)
-    assert again.returncode != 0 and (failed / "error.txt").is_file()
-    assert (done / "summary.json").read_text() == saved
-    assert f"env_steps=400 wall_time_s={summary['wall_time_s']}" in again.stdout  # the saved summary, not a rerun
+    saved = [(d / "summary.json").read_text() for d in done]
+    again = sweep(*args, sweep_dir=tmp_path)
+    assert again.returncode != 0 and (tmp_path / "door-dapg-shaped" / "seed0" / "error.txt").is_file()
+    assert [(d / "summary.json").read_text() for d in done] == saved
+    for s in summaries:  # the saved summaries, not reruns
+        assert f"env_steps=400 wall_time_s={s['wall_time_s']}" in again.stdout
+    refused = sweep("task=door", "algo=npg", "seed=0", "resume=false", *BUDGET, sweep_dir=tmp_path)
+    assert refused.returncode != 0 and "already holds checkpoints: pass resume=true" in refused.stderr
+
+
+def test_a_single_run_does_not_resume_by_default():
+    assert OmegaConf.to_object(composed()).resume is False
 
 
 def test_submitit_local_launcher_runs_a_job(tmp_path):

@@ -47,9 +47,17 @@ OmegaConf.register_new_resolver("dexrl.run_name", run_name, replace=True)
 OmegaConf.register_new_resolver("dexrl.demos_read", demos_read, replace=True)
 
 
+def sweeping() -> bool:
+    """Whether this is one job of a sweep (-m): `resume`'s default, so that a sweep run again skips its finished runs."""
+    return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+
+
+OmegaConf.register_new_resolver("dexrl.sweeping", sweeping, replace=True)
+
+
 def _sweep_failure_file() -> Optional[Path]:
     """Where this job records its error if it is one job of a sweep (-m), else None."""
-    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+    if not sweeping():
         return None
     return Path(HydraConfig.get().runtime.output_dir) / FAILURE_FILE
 

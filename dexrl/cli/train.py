@@ -5,7 +5,8 @@
     dexrl -m seed=0,1,2 algo=npg
 
 The run folder is outputs/runs/<task>-<algo>-<reward>[-<demos>demos]/seed<k>
-(hydra.run.dir to change it); resume=true continues the run in it from its latest checkpoint.
+(hydra.run.dir to change it); resume=true continues the run in it from its latest checkpoint
+(the default for the jobs of a sweep, so that a sweep run again skips its finished runs).
 """
 
 from pathlib import Path

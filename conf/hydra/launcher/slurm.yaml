@@ -1,7 +1,7 @@
 # @package hydra
 # dexrl -m hydra/launcher=slurm ...: one SLURM job per run (submitit), the same sweep as on one machine.
 # Set the cluster's partition/account: hydra.launcher.partition=... hydra.launcher.account=...
-# A run that hits the time limit is requeued and, with resume=true, continues from its checkpoint.
+# A run that hits the time limit is requeued and continues from its checkpoint (a sweep job resumes by default).
 defaults:
   - /hydra/launcher/submitit_slurm@launcher
 launcher:
