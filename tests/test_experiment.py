@@ -107,6 +107,18 @@ def test_demos_of_the_wrong_task_are_refused_before_training(tmp_path):
         Experiment(composed("task=hammer", *TINY), tmp_path / "run")
 
 
+def test_missing_demos_are_refused_with_where_else_to_get_them(tmp_path):
+    """The issue's `dexrl algo=dapg task=pen reward=sparse` on a machine without pen's human demos."""
+    pickle = tmp_path / "pen-v0_demos.pickle"
+    with pytest.raises(FileNotFoundError) as refused:
+        Experiment(composed("algo=dapg", "task=pen", "reward=sparse", f"demos.path={pickle}"), tmp_path / "run")
+    assert str(refused.value) == (
+        f"demo file {pickle} does not exist; make some from an expert with `dexrl-demos generate task=pen "
+        "policy=<expert> out=data/pen-expert-v0.hdf5`, then demos=expert; or read the human ones from Minari "
+        "with demos=minari (D4RL/pen/human-v2)")
+    assert not (tmp_path / "run" / "checkpoints").exists()
+
+
 def metrics(run: Path) -> dict:
     """Every logged scalar but the timings, byte for byte."""
     scalars = run / "metrics" / "scalars"

@@ -31,7 +31,8 @@ from tqdm import tqdm
 
 from ..algorithms import algorithm_checks, build_agent
 from ..collectors import EpisodeSampler, EpisodeStats, episode_stats
-from ..demos import load_demos
+from ..demos import HDF5_SUFFIXES, load_demos
+from ..demos.minari import is_dataset_id
 from ..envs import TASKS, check_task, make_env
 from ..evaluation import evaluate
 from .checkpoint import checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint
@@ -94,6 +95,18 @@ def claim_run_folder(run_dir: Path) -> IO:
         raise ValueError(f"run folder {run_dir} is in use by another running dexrl process: wait for it, or "
                          "choose another run folder (e.g. hydra.run.dir=...)") from None
     return lock
+
+
+def missing_demos_hint(task: str, path: str) -> str:
+    """Where else demonstrations for `task` can come from (hand_dapg released door's human demos only)."""
+    if Path(path).suffix.lower() in HDF5_SUFFIXES:
+        hint = f"make it from an expert with `dexrl-demos generate task={task} policy=<expert> out={path}`"
+    else:
+        hint = (f"make some from an expert with `dexrl-demos generate task={task} policy=<expert> "
+                f"out=data/{task}-expert-v0.hdf5`, then demos=expert")
+    if not is_dataset_id(path):
+        hint += f"; or read the human ones from Minari with demos=minari (D4RL/{task}/human-v2)"
+    return hint
 
 
 class Experiment:
@@ -182,7 +195,10 @@ class Experiment:
             return None
         if cfg.demos.source == "none" or not cfg.demos.path:
             raise ValueError(f"algo {cfg.algo.name} needs demonstrations: set demos (e.g. demos=human) or demos.path")
-        return load_demos(cfg.demos.path, cfg.task.name)
+        try:
+            return load_demos(cfg.demos.path, cfg.task.name)
+        except FileNotFoundError as e:
+            raise FileNotFoundError(f"{e}; {missing_demos_hint(cfg.task.name, cfg.demos.path)}") from None
 
     # -- checkpoints -----------------------------------------------------------
     def _state(self) -> dict:
