@@ -124,6 +124,17 @@ def test_corrupt_hdf5_is_refused_naming_the_file(tmp_path):
         assert "\n" not in str(info.value)
 
 
+def test_non_finite_demo_values_are_refused_naming_the_demo_and_step(tmp_path):
+    rng = np.random.default_rng(3)
+    demos = [fake_demo(rng, 50), fake_demo(rng, 40)]
+    demos[1]["actions"][7, 3] = np.nan
+    demos[1]["actions"][9, 0] = np.inf
+    path = save_demos(tmp_path / "nan.hdf5", demos, "door")
+    with pytest.raises(ValueError, match=r"nan\.hdf5 \(demo 1\) holds non-finite actions at 2 step\(s\), "
+                                         r"the first at step 7$"):
+        load_demos(path, "door")
+
+
 def test_empty_and_missing_are_refused(tmp_path):
     empty = tmp_path / "empty.hdf5"
     with h5py.File(empty, "w") as f:

@@ -119,6 +119,17 @@ def test_missing_demos_are_refused_with_where_else_to_get_them(tmp_path):
     assert not (tmp_path / "run" / "checkpoints").exists()
 
 
+@needs_shared
+def test_a_skipped_update_is_warned_about_in_the_runs_log(tmp_path):
+    """BC with an absurd learning rate diverges; its skipped steps are written to train.log and the run ends."""
+    run = tmp_path / "run"
+    p = run_cli("iterations=1", *TINY, "algo.bc_lr=1e30", f"hydra.run.dir={run}")
+    assert p.returncode == 0, p.stderr
+    log = (run / "train.log").read_text()
+    assert re.search(r"WARNING.*behaviour cloning skipped \d+ minibatch step\(s\) with a non-finite loss", log)
+    assert json.loads((run / "summary.json").read_text())["iterations"] == 1
+
+
 def metrics(run: Path) -> dict:
     """Every logged scalar but the timings, byte for byte."""
     scalars = run / "metrics" / "scalars"

@@ -233,6 +233,38 @@ def test_value_fitter_reduces_mse():
     assert all(p.grad is not None for p in fitter.net.parameters())
 
 
+def test_value_fitter_skips_non_finite_targets_and_leaves_the_baseline_as_it_was():
+    obs, step_count, targets = synthetic_values(n=256)
+    targets[5] = float("nan")
+    fitter = ValueFitter(ValueBaseline(obs.shape[1]))
+    before = copy.deepcopy(fitter.state_dict())
+    with pytest.warns(UserWarning, match="value fit skipped: its loss on this iteration's returns is non-finite"):
+        result = fitter.fit(obs, step_count, targets)
+    assert result["value_skipped"] == 1.0
+    assert all(torch.equal(a, b) for a, b in zip(before["net"].values(), fitter.state_dict()["net"].values()))
+
+
+def test_value_fitter_that_diverges_is_rolled_back():
+    obs, step_count, targets = synthetic_values(n=256)
+    fitter = ValueFitter(ValueBaseline(obs.shape[1]), lr=1e30)  # Adam's first step overflows the weights
+    before = copy.deepcopy(fitter.state_dict())
+    with pytest.warns(UserWarning, match="value fit skipped: it diverged"):
+        result = fitter.fit(obs, step_count, targets)
+    assert result["value_skipped"] == 1.0
+    assert all(torch.equal(a, b) for a, b in zip(before["net"].values(), fitter.state_dict()["net"].values()))
+    assert fitter.state_dict()["optimizer"]["state"] == before["optimizer"]["state"] == {}
+
+
+def test_behaviour_cloning_skips_non_finite_steps_and_keeps_the_policy_finite():
+    g = torch.Generator().manual_seed(0)
+    obs, act = torch.randn(64, 4, generator=g), torch.rand(64, 2, generator=g) * 2 - 1
+    obs[3, 1] = float("inf")
+    net = GaussianMLP(4, 2, (8,))
+    with pytest.warns(UserWarning, match="behaviour cloning skipped 2 minibatch step"):
+        losses = behaviour_cloning(net, obs, act, epochs=2, batch_size=16, generator=g)
+    assert all(np.isfinite(losses)) and all(torch.isfinite(p).all() for p in net.parameters())
+
+
 @pytest.mark.parametrize("hidden", [(128, 128), (16, 8, 4)])
 def test_value_fitter_hand_gradients_equal_autograd(hidden):
     """The fitter backpropagates by hand for speed; its gradients are autograd's."""

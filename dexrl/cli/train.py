@@ -9,6 +9,7 @@ The run folder is outputs/runs/<task>-<algo>-<reward>[-<demos>demos]/seed<k>
 (the default for the jobs of a sweep, so that a sweep run again skips its finished runs).
 """
 
+import logging
 from pathlib import Path
 
 import hydra
@@ -21,6 +22,7 @@ from ._hydra import CONF_DIR, friendly_errors, register_configs
 
 @friendly_errors("dexrl")
 def _main(cfg) -> dict:
+    logging.captureWarnings(True)  # skipped updates warn: into the run folder's train.log, not only stderr
     config: ExperimentConfig = OmegaConf.to_object(cfg)
     experiment = Experiment(config, Path(HydraConfig.get().runtime.output_dir))
     summary = experiment.run()

@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+import numpy as np
+
 from ..envs import TASKS, check_task
 from .hand_dapg import load_hand_dapg_demos
 from .minari import DatasetNotFoundError, find_minari_dataset, is_dataset_id, load_minari_demos
@@ -12,7 +14,7 @@ HDF5_SUFFIXES = (".hdf5", ".h5")
 
 
 def load_demos(path_or_id, task: str) -> list[dict]:
-    """Demos from a file or a Minari dataset, refused unless their sizes fit the task.
+    """Demos from a file or a Minari dataset, refused unless their sizes fit the task and their values are finite.
 
     path_or_id: an existing ``.pickle``/``.pkl`` (hand_dapg demos), an existing
     ``.hdf5``/``.h5`` (a dexrl demo file or a Minari ``main_data.hdf5``), a
@@ -54,6 +56,11 @@ def load_demos(path_or_id, task: str) -> list[dict]:
                 f"demo file {path}{which} has observations of size {obs_dim} and actions of size {act_dim}; "
                 f"task {task} expects {task_cls.obs_dim} and {task_cls.act_dim}"
             )
+        for key in ("observations", "actions"):
+            bad = ~np.isfinite(d[key]).all(1)
+            if bad.any():
+                raise ValueError(f"demo file {path} (demo {i}) holds non-finite {key} at {int(bad.sum())} step(s), "
+                                 f"the first at step {int(bad.argmax())}")
     if isinstance(recorded_task, str) and recorded_task != task:
         raise ValueError(f"demo file {path} was recorded for task {recorded_task}, not {task}")
     keep = {"qpos", "qvel", *task_cls.state_fields}

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,7 +93,7 @@ def behaviour_cloning(
     act = torch.as_tensor(actions, dtype=dtype).reshape(-1, net.act_dim)
     loss_fn = BCLoss(make_actor(net), loss_type=loss_type)
     optimizer = torch.optim.Adam(net.parameters(), lr=lr)
-    history = []
+    history, skipped = [], 0
     for _ in range(epochs):
         losses = []
         for idx in torch.randperm(len(obs), generator=generator).split(batch_size):
@@ -99,10 +101,17 @@ def behaviour_cloning(
             loss = loss_fn(batch)["loss_bc"]
             optimizer.zero_grad()
             loss.backward()
+            value = loss.item()
+            gradient = torch.nn.utils.get_total_norm([p.grad for p in net.parameters() if p.grad is not None])
+            if not (math.isfinite(value) and torch.isfinite(gradient)):  # the step would make parameters NaN
+                skipped += 1
+                continue
             optimizer.step()
             net.clamp_log_std_()
-            losses.append(loss.item())
-        history.append(float(np.mean(losses)))
+            losses.append(value)
+        history.append(float(np.mean(losses)) if losses else float("nan"))
+    if skipped:
+        warnings.warn(f"behaviour cloning skipped {skipped} minibatch step(s) with a non-finite loss", stacklevel=2)
     if loss_type == "mse":
         with torch.no_grad():
             net.log_std.copy_(act.std(0, correction=0).log())

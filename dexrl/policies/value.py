@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import copy
 import itertools
+import math
+import warnings
 from collections.abc import Sequence
 
 import torch
@@ -81,6 +84,9 @@ class ValueFitter:
         targets = targets.reshape(-1, 1).to(dtype)
         features = self.net.features(obs, step_count)  # once, not per minibatch
         before = self._mse(features, targets)
+        if not math.isfinite(before):  # non-finite targets or inputs would make every weight NaN
+            return self._skipped(before, "its loss on this iteration's returns is non-finite")
+        saved = copy.deepcopy(self.state_dict())
         for _ in range(self.epochs):
             perm = torch.randperm(len(obs), generator=generator)
             # shuffle once per epoch; the minibatches are then contiguous views
@@ -88,7 +94,15 @@ class ValueFitter:
             for x, y in shuffled:
                 self._set_mse_gradients(x, y)
                 self.optimizer.step()
-        return {"value_loss_before": before, "value_loss_after": self._mse(features, targets)}
+        after = self._mse(features, targets)
+        if not math.isfinite(after):
+            self.load_state_dict(saved)
+            return self._skipped(before, "it diverged; the baseline is left as it was")
+        return {"value_loss_before": before, "value_loss_after": after, "value_skipped": 0.0}
+
+    def _skipped(self, before: float, why: str) -> dict[str, float]:
+        warnings.warn(f"value fit skipped: {why}", stacklevel=3)
+        return {"value_loss_before": before, "value_loss_after": before, "value_skipped": 1.0}
 
     @torch.no_grad()
     def _set_mse_gradients(self, x: torch.Tensor, y: torch.Tensor) -> None:
