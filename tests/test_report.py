@@ -237,6 +237,22 @@ def test_pngs_are_real_images_of_one_panel_per_task(report):
             assert np.asarray(image.convert("L")).std() > 10
 
 
+def test_return_curves_are_drawn_from_the_logged_returns(tmp_path):
+    for seed, returns in enumerate([(-50.0, 10.0, 300.0), (-40.0, 30.0, 500.0)]):
+        run = write_run(tmp_path / "runs", "door", "dapg", "sparse", seed, n=3, train=[0.1, 0.5, 0.95])
+        (run / "metrics" / "scalars" / "train" / "return.csv").write_text(
+            "".join(f"{i},{r}\n" for i, r in enumerate(returns, 1)))
+    runs = [read_run(tmp_path / "runs" / "door-dapg-sparse" / f"seed{k}") for k in (0, 1)]
+    b = band(runs, "train/return")
+    np.testing.assert_allclose(b.mean, [-45.0, 20.0, 400.0])
+    np.testing.assert_allclose(b.low, [-50.0, 10.0, 300.0])
+    result = write_report([tmp_path / "runs"], tmp_path / "out")
+    assert tmp_path / "out" / "return_vs_iterations.png" in result.files
+    with Image.open(tmp_path / "out" / "return_vs_iterations.png") as image:
+        assert image.format == "PNG" and image.size == (450, 2 * 320 + 20 * 2)
+        assert np.asarray(image.convert("L")).std() > 10
+
+
 def test_long_legend_labels_wrap_under_their_panel_and_the_figure_grows_to_hold_them(tmp_path):
     """Variants named by three settings make labels of about 70 characters: each wraps onto two lines, and
     the figure is 20 px taller per extra line instead of clipping the legend or squeezing the panel."""
@@ -255,6 +271,9 @@ def test_html_is_self_contained_with_configs_a_click_away(report):
     assert html.count('src="data:image/png;base64,') == 2 + 1  # two curve figures, one heatmap
     assert 'src="data:video/mp4;base64,bm90IHJlYWxseSBhIHZpZGVv"' in html
     assert "http://" not in html and "https://" not in html and "<script" not in html
+    # Table I as in table1.md, with the paper's N beside each row
+    assert "<th>Paper N</th>" in html
+    assert "<td>door</td><td>DAPG (sp)</td><td>3</td><td>44 (40–∞)</td><td>4.89</td><td>44</td><td>0</td><td>42</td>" in html
 
 
 def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):

@@ -59,9 +59,9 @@ def _when(seconds: float) -> str:
 
 def _table_one(rows: list[Row]) -> str:
     cells = [[escape(r.task), escape(r.method), str(len(r.seeds)), escape(n_cell(r)), escape(fmt(median(r.hours), 2)),
-              escape(fmt(median(r.n_eval))), str(r.in_progress)] for r in rows]
-    return _table(["Task", "Method", "Seeds", "N median (min–max)", "Robot hours", "N (mean policy)", "In progress"],
-                  cells)
+              escape(fmt(median(r.n_eval))), str(r.in_progress), escape(fmt(r.paper_n))] for r in rows]
+    return _table(["Task", "Method", "Seeds", "N median (min–max)", "Robot hours", "N (mean policy)", "In progress",
+                   "Paper N"], cells)
 
 
 def _run_row(run: Run) -> list[str]:
