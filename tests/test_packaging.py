@@ -46,3 +46,23 @@ def test_installed_wheel_composes_the_main_job(wheel, tmp_path):
     first, rest = done.stdout.split("\n", 1)
     assert first.startswith(str(site)), "the test must import the wheel's dexrl, not the checkout's"
     assert "name: pen" in rest and "name: dapg_tuned" in rest
+
+
+def test_the_pinned_versions_satisfy_pyprojects_ranges():
+    """constraints.txt (the versions docs/ were measured with) pins every dependency inside its range."""
+    import tomllib
+
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    pins = {}
+    for line in (ROOT / "constraints.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            pin = Requirement(line)
+            pins[canonicalize_name(pin.name)] = next(iter(pin.specifier)).version
+    wanted = [Requirement(r) for r in project["dependencies"] + project["optional-dependencies"]["test"]]
+    for requirement in wanted:
+        version = pins.get(canonicalize_name(requirement.name))
+        assert version is not None, f"constraints.txt pins no version of {requirement.name}"
+        assert requirement.specifier.contains(version), f"{requirement.name}=={version} is outside {requirement}"
