@@ -267,13 +267,17 @@ def test_two_iterations_end_to_end_and_the_policy_evaluates(tmp_path, algo, rewa
 @needs_shared
 @pytest.mark.parametrize("algo,reward", [("ddpg", "shaped"), ("ddpgfd", "sparse")])
 def test_resume_equals_an_uninterrupted_run(tmp_path, algo, reward):
-    """A run stopped after its iteration-2 checkpoint and resumed to 3 ends as one run straight to 3."""
-    args = [f"algo={algo}", f"reward={reward}", *TINY, "checkpoint_every=1", "algo.noise=ou"]
+    """A run stopped after its iteration-2 checkpoint and resumed to 3 ends as one run straight to 3, the
+    fraction of a gradient step owed at the cut included (0.0173 per env step: 13.84 per iteration)."""
+    args = [f"algo={algo}", f"reward={reward}", *TINY, "checkpoint_every=1", "algo.noise=ou",
+            "algo.update_to_data=0.0173"]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     Experiment(composed(*args, "iterations=3"), whole).run()
     Experiment(composed(*args, "iterations=2"), cut).run()
     Experiment(composed(*args, "iterations=3", "resume=true"), cut).run()
     assert metrics(cut) == metrics(whole)
+    steps = (cut / "metrics" / "scalars" / "ddpg" / "gradient_steps.csv").read_text().split()
+    assert [float(r.split(",")[1]) for r in steps] == [13.0, 14.0, 14.0]  # 13.84, 0.84 + 13.84, 0.68 + 13.84
     a, b = (torch.load(r / "policy.pt", weights_only=True)["state_dict"] for r in (whole, cut))
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
