@@ -66,6 +66,11 @@ def test_eval_refuses_bad_policies_clearly(tmp_path):
     wrong = run("dexrl.cli.eval", "task=pen", f"policy={expert('door')}", cwd=tmp_path)
     assert wrong.returncode == 2
     assert "takes observations of size 39, the task gives 45" in wrong.stderr
+    from dexrl.policies import GaussianMLP, save_policy
+
+    save_policy(GaussianMLP(39, 5), tmp_path / "five_actions.pt")
+    outputs = run("dexrl.cli.eval", "task=door", f"policy={tmp_path / 'five_actions.pt'}", cwd=tmp_path)
+    assert outputs.returncode == 2 and "outputs actions of size 5, the task expects 28" in outputs.stderr
     task = run("dexrl.cli.eval", "task=drawer", f"policy={expert('door')}", cwd=tmp_path)
     assert "Could not find 'task/drawer'" in task.stderr and "Available options in 'task'" in task.stderr
     mandatory = run("dexrl.cli.eval", "task=door", cwd=tmp_path)
