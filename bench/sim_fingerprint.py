@@ -1,0 +1,50 @@
+"""A fingerprint of each task's simulation, to tell whether two installs simulate alike.
+
+Rolls out the released expert policy (../shared/demos/hand_dapg/policies) with
+seeded uniform action noise for one horizon in 8 simulations per task, and
+prints an MD5 of every observation along the way, with the mujoco version.
+Two installs that print the same line for a task step it identically; the
+numbers in docs/results.md were made with the versions in constraints.txt.
+
+    python bench/sim_fingerprint.py            # one line per task: mujoco version, task, fingerprint
+"""
+
+import argparse
+import hashlib
+import os
+from pathlib import Path
+
+import mujoco
+import torch
+
+from dexrl.envs import TASKS, make_env
+from dexrl.policies import load_policy
+
+SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+
+
+def fingerprint(task: str, policies: Path, num_envs: int = 8, noise: float = 0.1) -> str:
+    env = make_env(task, num_envs=num_envs, seed=0, threads=1)
+    net = load_policy(policies / f"{task}-v0.pickle", env.task.obs_dim, env.task.act_dim)
+    generator = torch.Generator().manual_seed(0)
+    digest = hashlib.md5()
+    td = env.reset()
+    for _ in range(env.task.horizon):
+        with torch.no_grad():
+            mean, _ = net(td["observation"])  # an mjrl policy loads as a Gaussian MLP: (mean, std)
+        td["action"] = (mean + noise * (torch.rand(mean.shape, generator=generator) * 2 - 1)).clamp(-1, 1)
+        out, td = env.step_and_maybe_reset(td)
+        digest.update(out["next", "observation"].numpy().tobytes())
+    return digest.hexdigest()[:12]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--policies", type=Path, default=SHARED / "demos" / "hand_dapg" / "policies")
+    args = parser.parse_args()
+    for task in TASKS:
+        print(f"mujoco={mujoco.__version__} task={task} fingerprint={fingerprint(task, args.policies)}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
