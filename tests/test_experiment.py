@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import mujoco
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
@@ -148,6 +149,7 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
         assert key in summary
     assert json.loads((run / "summary.json").read_text()) == summary
     assert summary["env_steps"] == (2 * 4 * 200 if algo != "bc" else 0)
+    assert summary["versions"]["mujoco"] == mujoco.__version__ and summary["versions"]["torch"] == torch.__version__
     assert (run / "policy.pt").is_file() and list((run / "checkpoints").glob("iter_*.pt"))
     rows = (run / "metrics" / "scalars" / "eval" / "success_rate.csv").read_text().splitlines()
     assert len(rows) == (3 if algo != "bc" else 1)  # iteration 0 (after BC) and every iteration

@@ -26,8 +26,13 @@ def _main(cfg) -> dict:
     config: ExperimentConfig = OmegaConf.to_object(cfg)
     experiment = Experiment(config, Path(HydraConfig.get().runtime.output_dir))
     summary = experiment.run()
-    print(" ".join(f"{k}={v}" for k, v in summary.items()))
+    print(" ".join(f"{k}={_flat(v)}" for k, v in summary.items()))
     return summary
+
+
+def _flat(value) -> str:
+    """One word per key on the summary line: {"mujoco": "4.0.1", ...} as mujoco==4.0.1,..."""
+    return ",".join(f"{k}=={v}" for k, v in value.items()) if isinstance(value, dict) else str(value)
 
 
 def main() -> None:

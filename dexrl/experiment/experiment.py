@@ -19,6 +19,7 @@ A smaller `iterations` than the run has reached is refused.
 """
 
 import fcntl
+import importlib.metadata
 import json
 import os
 import time
@@ -41,6 +42,7 @@ from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
 RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress", "threads"})  # threads: same results
+NUMERIC_PACKAGES = ("mujoco", "torch", "torchrl", "tensordict", "numpy")  # what a run's numbers depend on
 
 
 def first_iteration_reaching(history: list[dict], key: str, goal: float = SUCCESS_GOAL) -> Optional[int]:
@@ -95,6 +97,11 @@ def claim_run_folder(run_dir: Path) -> IO:
         raise ValueError(f"run folder {run_dir} is in use by another running dexrl process: wait for it, or "
                          "choose another run folder (e.g. hydra.run.dir=...)") from None
     return lock
+
+
+def package_versions() -> dict[str, str]:
+    """The versions that ran the run's last iteration: another mujoco release simulates the tasks differently."""
+    return {name: importlib.metadata.version(name) for name in NUMERIC_PACKAGES}
 
 
 def missing_demos_hint(task: str, path: str) -> str:
@@ -297,6 +304,7 @@ class Experiment:
             "iterations_to_90_eval": first_iteration_reaching(self.history, "eval/success_rate"),
             "final_success_rate": last_eval, "env_steps": self.env_steps, "wall_time_s": self.wall_time,
             "trajectories_per_iter": self.cfg.trajectories_per_iter, "horizon": TASKS[self.cfg.task.name].horizon,
+            "versions": package_versions(),
         }
         torch.save(self.agent.policy_record(), self.run_dir / "policy.pt")
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
