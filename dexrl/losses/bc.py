@@ -111,7 +111,8 @@ def behaviour_cloning(
             losses.append(value)
         history.append(float(np.mean(losses)) if losses else float("nan"))
     if skipped:
-        warnings.warn(f"behaviour cloning skipped {skipped} minibatch step(s) with a non-finite loss", stacklevel=2)
+        warnings.warn(f"behaviour cloning skipped {skipped} minibatch step(s) with a non-finite loss or gradient",
+                      stacklevel=2)
     if loss_type == "mse":
         with torch.no_grad():
             net.log_std.copy_(act.std(0, correction=0).log())
