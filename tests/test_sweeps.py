@@ -104,7 +104,7 @@ def test_joblib_sweep_keeps_the_others_results_when_a_job_fails_and_a_rerun_skip
     assert all(json.loads((d / "config.json").read_text())["threads"] == threads_per_job(-1) for d in done)
     for k in (0, 1):
         failed = tmp_path / "door-dapg-shaped" / f"seed{k}"
-        assert (failed / "error.txt").read_text().startswith("demo file /nowhere/demos.pickle does not exist\n")
+        assert (failed / "error.txt").read_text().startswith("demo file /nowhere/demos.pickle does not exist; make some")
         assert not (failed / "summary.json").exists()
 
     saved = [(d / "summary.json").read_text() for d in done]
