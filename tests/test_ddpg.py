@@ -1,5 +1,6 @@
 """DDPG and DDPGfD: n-step targets, the replay memory, the loss terms, and runs through the Experiment."""
 
+import copy
 import json
 from pathlib import Path
 
@@ -262,6 +263,33 @@ def test_two_iterations_end_to_end_and_the_policy_evaluates(tmp_path, algo, rewa
     episodes = result["per_episode"]
     assert result["episodes"] == len(episodes) == 2 and all(e["length"] == 200 for e in episodes)
     assert result["success_rate"] == sum(e["success"] for e in episodes) / 2
+
+
+def test_collection_and_learning_alternate_round_by_round(tmp_path):
+    """Four episodes per iteration in rounds of two: the second round is collected by the actor that
+    learnt from the first (no noise, so the sampled actions are the actor's own)."""
+    cfg = composed("algo=ddpg", "reward=shaped", *TINY, "num_envs=2", "iterations=1", "algo.noise=gaussian",
+                   "algo.noise_sigma=0.0")
+    experiment = Experiment(cfg, tmp_path / "run")
+    agent, seen = experiment.agent, []
+    learn = agent.observe
+
+    def observe(episodes):
+        before = copy.deepcopy(agent.policy)
+        learn(episodes)
+        seen.append((episodes.clone(), before, copy.deepcopy(agent.policy), len(agent.memory)))
+
+    agent.observe = observe
+    summary = experiment.run()
+    assert len(seen) == 2 and [size for *_, size in seen] == [400, 800]
+    (first, untrained, after_first, _), (second, before_second, _, _) = seen
+    with torch.no_grad():
+        assert torch.equal(first["action"], untrained(first["observation"]))
+        assert torch.equal(second["action"], after_first(second["observation"]))  # learnt from round one
+        assert not torch.allclose(second["action"], untrained(second["observation"]))
+    assert all(torch.equal(a, b) for a, b in zip(before_second.parameters(), after_first.parameters()))
+    steps = (tmp_path / "run" / "metrics" / "scalars" / "ddpg" / "gradient_steps.csv").read_text()
+    assert steps.strip() == "1,16.0" and summary["env_steps"] == 800  # 8 after each round of 400 transitions
 
 
 @needs_shared

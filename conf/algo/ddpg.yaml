@@ -10,7 +10,7 @@ gamma: 0.99
 tau: 1.0e-3
 batch_size: 64
 buffer_size: 1000000
-update_to_data: 1.0   # gradient steps per env step collected
+update_to_data: 1.0   # gradient steps per env step collected, made after each round of num_envs episodes
 noise: ou             # ou | gaussian
 noise_sigma: 0.2
 ou_theta: 0.15

@@ -5,6 +5,8 @@ An agent gives the experiment loop what it needs and nothing of how it learns:
   pretrain(rollouts)  work before the first iteration (e.g. BC on the demos) -> metrics; rollouts()
                    samples one iteration's episodes of the current actor, for an agent that scores
                    what it pretrained (their env steps count in the run's)
+  observe(episodes)  (optional, off-policy agents) learn from each round of num_envs episodes as soon
+                   as it is sampled, before the next round
   update(batch)    one iteration on that iteration's (E, T) episodes with their "mask" -> metrics
   policy_record()  the policy, as dexrl-eval loads it
   state_dict() / load_state_dict()   everything needed to continue exactly

@@ -1,9 +1,11 @@
 """DDPG and DDPGfD as one off-policy agent in the shared experiment loop.
 
 Each iteration the loop samples `trajectories_per_iter` episodes with the
-noisy actor (the same unit as NPG's iterations); update() adds their valid
-steps to the replay memory and makes update_to_data gradient steps per new
-transition (the fraction carried to the next iteration). A gradient step:
+noisy actor (the same unit as NPG's iterations), in rounds of `num_envs`
+episodes; after each round, observe() adds its valid steps to the replay
+memory and makes update_to_data gradient steps per new transition (the
+fraction carried to the next round), so collection and learning alternate
+once per round: once per iteration with num_envs = trajectories_per_iter. A gradient step:
 a batch from the memory, DDPGfDLoss, one Adam step each for actor and
 critic, the soft target update, and with prioritized replay the batch's
 priorities set from its TD errors. DDPGfD's demonstrations are replayed in
@@ -100,6 +102,7 @@ class DDPGAgent:
                                    demo_bonus=cfg.demo_bonus)
         self.updates_owed = 0.0  # fractional gradient steps carried to the next iteration
         self.gradient_steps = 0
+        self._rounds: list[tuple[list[dict], int, float]] = []  # this iteration's observed rounds, until update()
 
     def _transitions(self, episodes: TensorDictBase, is_demo: bool) -> TensorDictBase:
         return episode_transitions(episodes, self.cfg.gamma, self.cfg.n_step if self.cfg.nstep_weight > 0 else 1,
@@ -127,8 +130,8 @@ class DDPGAgent:
         return {**{k: losses[k].item() for k in LOGGED}, "q": losses["pred_value"].mean().item(),
                 "td_error": losses["td_error"].mean().item(), "demo_fraction": batch["is_demo"].float().mean().item()}
 
-    def _train(self, steps: int, name: str) -> dict:
-        """steps gradient steps: mean losses as name/..., their speed as time/name_..."""
+    def _train(self, steps: int) -> tuple[list[dict], int, float]:
+        """steps gradient steps: the results of those made, how many were skipped, the seconds taken."""
         start, done, skipped = time.perf_counter(), [], 0
         for _ in range(steps):
             result = self._gradient_step()
@@ -139,27 +142,40 @@ class DDPGAgent:
         if skipped:
             warnings.warn(f"{skipped} of {steps} DDPG gradient steps skipped (non-finite loss or gradient)",
                           stacklevel=2)
-        seconds = time.perf_counter() - start
+        return done, skipped, time.perf_counter() - start
+
+    def _metrics(self, name: str, runs: list[tuple[list[dict], int, float]]) -> dict:
+        """The mean losses of the steps made in runs as name/..., their count and speed as time/name_..."""
+        done = [r for results, _, _ in runs for r in results]
+        skipped, seconds = sum(r[1] for r in runs), sum(r[2] for r in runs)
         metrics = {f"{name}/{k}": sum(r[k] for r in done) / len(done) for k in (done[0] if done else {})}
-        return {**metrics, f"{name}/gradient_steps": float(steps - skipped), f"{name}/skipped": float(skipped),
+        return {**metrics, f"{name}/gradient_steps": float(len(done)), f"{name}/skipped": float(skipped),
                 f"{name}/buffer_size": float(len(self.memory)), f"time/{name}_s": seconds,
-                f"time/{name}_gradient_steps_per_s": (steps - skipped) / seconds if steps else 0.0}
+                f"time/{name}_gradient_steps_per_s": len(done) / seconds if done else 0.0}
 
     # -- the agent interface ---------------------------------------------------
     def pretrain(self, rollouts=None) -> dict:
         """pretrain_steps gradient steps on the demonstrations alone (rollouts: unused)."""
         if not self.cfg.pretrain_steps:
             return {}
-        return self._train(self.cfg.pretrain_steps, "pretrain")
+        return self._metrics("pretrain", [self._train(self.cfg.pretrain_steps)])
 
-    def update(self, batch: TensorDictBase) -> dict:
-        """Store the iteration's valid transitions, then make update_to_data gradient steps per new one."""
-        new = self._transitions(batch, is_demo=False)
+    def observe(self, episodes: TensorDictBase) -> None:
+        """Store one round's valid transitions, then make update_to_data gradient steps per new one, so that
+        the actor that collects the next round of the iteration has learnt from this one."""
+        new = self._transitions(episodes, is_demo=False)
         self.memory.extend(new)
         owed = self.updates_owed + self.cfg.update_to_data * len(new)
         steps = int(owed) if len(self.memory) >= self.cfg.batch_size else 0
         self.updates_owed = owed - steps
-        return self._train(steps, "ddpg")
+        self._rounds.append(self._train(steps))
+
+    def update(self, batch: TensorDictBase) -> dict:
+        """The iteration's metrics; its episodes are learnt from here unless observe() saw them round by round."""
+        if not self._rounds:
+            self.observe(batch)
+        rounds, self._rounds = self._rounds, []
+        return self._metrics("ddpg", rounds)
 
     def policy_record(self) -> dict:
         return policy_record(self.policy)

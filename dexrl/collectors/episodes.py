@@ -9,7 +9,9 @@ resumed run continue exactly.
 """
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Optional
 
 import torch
 from tensordict import TensorDictBase
@@ -87,12 +89,21 @@ class EpisodeSampler:
         """Simulated steps per call, padding after early ends included."""
         return self.rounds * self.env.num_envs * self.env.horizon
 
-    def sample(self) -> TensorDictBase:
-        """A (episodes, horizon) TensorDict with a "mask" of the episodes' steps."""
-        rounds = [next(self._batches) for _ in range(self.rounds)]
-        batch = torch.cat(rounds, 0)[: self.episodes]
-        batch["mask"] = first_episode_mask(batch["next", "done"][..., 0])
-        return batch
+    def sample(self, each_round: Optional[Callable[[TensorDictBase], None]] = None) -> TensorDictBase:
+        """A (episodes, horizon) TensorDict with a "mask" of the episodes' steps.
+
+        each_round, if given, gets each round's episodes (with their mask) as soon as
+        they are collected, before the next round starts: an off-policy learner's
+        updates then reach the actor that collects the next round.
+        """
+        rounds = []
+        for k in range(self.rounds):
+            episodes = next(self._batches)[: self.episodes - k * self.env.num_envs]
+            episodes["mask"] = first_episode_mask(episodes["next", "done"][..., 0])
+            rounds.append(episodes)
+            if each_round is not None:
+                each_round(episodes)
+        return torch.cat(rounds, 0)
 
     def shutdown(self) -> None:
         self.collector.shutdown()

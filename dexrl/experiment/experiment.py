@@ -248,13 +248,20 @@ class Experiment:
     def _due(self, every: int) -> bool:
         return self.iteration == self.cfg.iterations or (every > 0 and self.iteration % every == 0)
 
-    def update(self, batch) -> dict:
-        """The agent's update, on all the run's cores: MuJoCo is idle meanwhile."""
+    def _learning(self, step, data) -> dict:
+        """The agent learning from data, on all the run's cores: MuJoCo is idle meanwhile."""
+        start = time.perf_counter()
         torch.set_num_threads(self.update_threads)
         try:
-            return self.agent.update(batch)
+            return step(data)
         finally:
             torch.set_num_threads(self.cfg.torch_threads)
+            self._learning_time += time.perf_counter() - start
+
+    def _sample(self):
+        """The iteration's episodes; an agent with observe() learns from each round as it comes."""
+        observe = getattr(self.agent, "observe", None)
+        return self.sampler.sample(None if observe is None else lambda episodes: self._learning(observe, episodes))
 
     def run(self) -> dict:
         if self.finished is not None:
@@ -272,16 +279,16 @@ class Experiment:
         bar = tqdm(total=iterations, initial=self.iteration, disable=not cfg.progress, desc=cfg.task.name,
                    dynamic_ncols=True)
         while self.iteration < iterations:
-            start = time.perf_counter()
-            batch = self.sampler.sample()
-            sample_time = time.perf_counter() - start
+            start, self._learning_time = time.perf_counter(), 0.0
+            batch = self._sample()
+            sample_time = time.perf_counter() - start - self._learning_time
             stats = episode_stats(batch)
             self.iteration += 1
             self.env_steps += int(stats.lengths.sum())
             metrics = {"train/success_rate": stats.success_rate, "train/return": stats.mean_return,
                        "time/steps_per_s": self.sampler.env_steps_per_call / sample_time,
                        "time/sample_s": sample_time}
-            metrics.update(self.update(batch))
+            metrics.update(self._learning(self.agent.update, batch))
             if self._due(cfg.eval.every):
                 metrics.update(self._evaluate())
             self.wall_time += time.perf_counter() - start
