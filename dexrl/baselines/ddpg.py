@@ -5,10 +5,10 @@ noisy actor (the same unit as NPG's iterations), in rounds of `num_envs`
 episodes; after each round, observe() adds its valid steps to the replay
 memory and makes update_to_data gradient steps per new transition (the
 fraction carried to the next round), so collection and learning alternate
-once per round: once per iteration with num_envs = trajectories_per_iter. A gradient step:
-a batch from the memory, DDPGfDLoss, one Adam step each for actor and
-critic, the soft target update, and with prioritized replay the batch's
-priorities set from its TD errors. DDPGfD's demonstrations are replayed in
+once per round: once per iteration with num_envs = trajectories_per_iter.
+A gradient step: a batch from the memory, DDPGfDLoss, one Adam step each
+for actor and critic, the soft target update, and with prioritized replay
+the batch's priorities set from its TD errors. DDPGfD's demonstrations are replayed in
 the env with the run's reward and written first into the memory, where
 they stay; pretrain() can train on them alone before any interaction.
 """
@@ -100,7 +100,7 @@ class DDPGAgent:
         self.memory = ReplayMemory(cfg.buffer_size, cfg.batch_size, demo_transitions, prioritized=cfg.prioritized,
                                    alpha=cfg.per_alpha, beta=cfg.per_beta, eps=cfg.per_eps,
                                    demo_bonus=cfg.demo_bonus)
-        self.updates_owed = 0.0  # fractional gradient steps carried to the next iteration
+        self.updates_owed = 0.0  # fractional gradient steps carried to the next round
         self.gradient_steps = 0
         self._rounds: list[tuple[list[dict], int, float]] = []  # this iteration's observed rounds, until update()
 

@@ -160,6 +160,7 @@ class Experiment:
         self.agent = build_agent(cfg.algo, self.env, self.demos)
         self.sampler = EpisodeSampler(self.env, self.agent.actor, cfg.trajectories_per_iter)
         self.iteration, self.env_steps, self.wall_time, self.history = 0, 0, 0.0, []
+        self._learning_time = 0.0  # of the current iteration, spent learning (not sampling)
         self.started = False  # BC pretraining done
         wandb_id = None
         if resume_from is not None:
