@@ -56,7 +56,9 @@ def sweep(tmp_path_factory) -> Path:
     no_demos = [("bc_epochs", 0), ("lam0", 0.0)]  # plain NPG; seed 1 as older dexrl recorded it: the default demos
     write_run(root, "door", "npg", "shaped", 0, n=146, train=[0.1], demos="none", algo_config=no_demos)
     write_run(root, "door", "npg", "shaped", 1, n=150, train=[0.2], demos="human", algo_config=no_demos)
-    write_run(root, "pen", "dapg", "sparse", 0, n=30, train=[0.9], horizon=100)
+    pen = write_run(root, "pen", "dapg", "sparse", 0, n=30, train=[0.9], horizon=100)
+    summary = json.loads((pen / "summary.json").read_text())
+    (pen / "summary.json").write_text(json.dumps({**summary, "versions": {"mujoco": "4.0.1", "torch": "2.13.0"}}))
     write_run(root, "door", "dapg", "sparse", 0, n=12, train=[0.95], demos="expert")  # not the paper's demos
     write_run(root / "more", "hammer", "npg", "sparse", 0, train=[0.0])
     write_run(root / "more", "hammer", "npg", "sparse", 1, train=[0.0])
@@ -273,6 +275,7 @@ def test_html_is_self_contained_with_configs_a_click_away(report):
     assert "http://" not in html and "https://" not in html and "<script" not in html
     # Table I as in table1.md, with the paper's N beside each row
     assert "<th>Paper N</th>" in html
+    assert html.count("<div>mujoco 4.0.1, torch 2.13.0</div>") == 1  # the one run whose summary names them
     assert "<td>door</td><td>DAPG (sp)</td><td>3</td><td>44 (40–∞)</td><td>4.89</td><td>44</td><td>0</td><td>42</td>" in html
 
 

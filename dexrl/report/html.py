@@ -73,6 +73,9 @@ def _run_row(run: Run) -> list[str]:
     config = escape(json.dumps(run.config, indent=1)) if run.config else "(no readable config)"
     notes = "".join(f'<div class="warning">{escape(w)}</div>' for w in run.warnings)
     videos = "".join(_video(v) for v in run.videos)
+    versions = s.get("versions")  # another mujoco release simulates differently: show what made the run
+    if isinstance(versions, dict):
+        notes += f'<div>{escape(", ".join(f"{k} {v}" for k, v in versions.items()))}</div>'
     label = method_label(run.algo, run.reward, run.demos, run.variant)
     return [escape(label), escape(run.task), escape(str(run.seed)), status,
             f"{run.iterations_done} / {planned if planned is not None else '?'}", escape(n),
