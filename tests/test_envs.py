@@ -8,6 +8,7 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from dexrl.envs import TASKS, make_env
+from dexrl.envs.rotations import quat2euler
 
 gym.register_envs(gymnasium_robotics)
 V1 = {"door": "AdroitHandDoor-v1", "hammer": "AdroitHandHammer-v1", "pen": "AdroitHandPen-v1",
@@ -171,8 +172,6 @@ SPEC_RANDOMISATION = {
 @pytest.mark.parametrize("task", list(TASKS))
 def test_reset_randomisation_ranges(task):
     """Every randomised model field lands in the spec's range, spread over it, redrawn at the next reset."""
-    from dexrl.envs.rotations import quat2euler
-
     env = make_env(task, num_envs=256, seed=1, threads=1)
 
     def drawn(field, name, component):
