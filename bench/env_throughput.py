@@ -7,6 +7,8 @@ init, tanh on the output so actions lie in [-1, 1]):
                  open loop, the policy's own actions recorded on dexrl's env
                  (same per-simulation models, same initial states; the replay
                  is checked to reproduce dexrl's states); env steps = mj_steps / 5
+  (a1) one core:  the same replay with ``Rollout(nthread=1)``: (a) / (a1) is
+                 how much the machine's other cores add to the physics
   (a') batch:    the same replay as a Python loop of ``Batch.step(nstep=5)`` on
                  dexrl's own Batch (its bound fields), no observation, reward or
                  torch: what the per-step thread-pool dispatch costs
@@ -428,7 +430,7 @@ def table(rows: list[dict], limit: float) -> str:
 
 
 def ratios(rows: list[dict]) -> dict:
-    """(b) best / (a) best, (b) / (a) at the same N, (b) best / (e) best.
+    """(b) best / (a) best, (b) / (a) at the same N, (b) best / (e) best, (a) / (a1) at each nbatch.
 
     Each as the ratio of medians and as the median of the per-round ratios
     (the configurations of one round ran minutes apart, so that one pairs them
@@ -452,6 +454,10 @@ def ratios(rows: list[dict]) -> dict:
         b64, a64 = [r for r in pick("b") if r["num_envs"] == 64], [r for r in pick("a") if r["num_envs"] == 64]
         if b64 and a64 and b["num_envs"] != 64:
             out["b64/a64"] = pair(b64[0], a64[0], n=64)
+    for a_n in pick("a"):
+        one = [r for r in pick("a1") if r["num_envs"] == a_n["num_envs"]]
+        if one:
+            out[f"a{a_n['num_envs']}/a1"] = pair(a_n, one[0], n=a_n["num_envs"])
     if b and e:
         out["b_best/e_best"] = pair(b, e, b=b["num_envs"], e=e["num_envs"])
     return out
@@ -472,6 +478,9 @@ def ratio_text(rs: dict) -> str:
     if "b_best/e_best" in rs:
         r = rs["b_best/e_best"]
         lines.append(f"- (b) best (N={r['b']}) / (e) best ({r['e']} envs): {fmt(r)}; target > 1")
+    for key, r in rs.items():
+        if key.endswith("/a1"):
+            lines.append(f"- (a) / (a1) at nbatch={r['n']}, what the other cores add to one core's physics: {fmt(r)}")
     return "\n".join(lines)
 
 
@@ -615,7 +624,7 @@ def main(argv=None) -> int:
     p.add_argument("--batch-nbatch", type=int, nargs="*", default=[64], help="(a') bare Batch.step nbatch")
     p.add_argument("--async-per-worker", type=int, nargs="*", default=[1, 8, 16],
                    help="(e) envs per worker; workers = os.cpu_count()")
-    p.add_argument("--skip", nargs="*", default=[], choices=["a", "a'", "b", "c", "d", "e"])
+    p.add_argument("--skip", nargs="*", default=[], choices=["a", "a1", "a'", "b", "c", "d", "e"])
     p.add_argument("--max-foreign", type=float, default=0.1,
                    help="retry a repeat if other processes used more cores than this meanwhile")
     p.add_argument("--retries", type=int, default=4)
@@ -673,6 +682,9 @@ def main(argv=None) -> int:
             notes.append(f"(a) nbatch {nb}: the Rollout replay reproduces dexrl's final qpos to {err:.1e}")
             chunking = "" if args.rollout_chunk is None else f", chunk_size={args.rollout_chunk}"
             add("a", f"mujoco.rollout.Rollout(nthread={cores}{chunking}), open-loop replay", nb, chunk, close)
+        if "a1" not in args.skip and nb in args.limit_nbatch:
+            chunk, close, _ = rollout_chunk(replay, 1, args.rollout_chunk)
+            add("a1", "mujoco.rollout.Rollout(nthread=1), open-loop replay", nb, chunk, close)
         if "a'" not in args.skip and nb in args.batch_nbatch:
             chunk, err = batch_chunk(replay)
             notes.append(f"(a') nbatch {nb}: the Batch.step replay reproduces dexrl's final qpos to {err:.1e}")
@@ -730,7 +742,7 @@ def main(argv=None) -> int:
                      f"median {statistics.median(probes):,.0f}")
 
     info["loadavg_end"] = os.getloadavg()
-    order = ["a", "a'", "b", "c", "d", "e"]
+    order = ["a", "a1", "a'", "b", "c", "d", "e"]
     rows.sort(key=lambda r: order.index(r["id"]))
     limits = [r["median"] for r in rows if r["id"] == "a"]
     limit = max(limits) if limits else max([r["median"] for r in rows], default=1.0)
