@@ -29,7 +29,7 @@ def main() -> None:
     traces = []
     solve = npg.conjugate_gradient
 
-    def traced(Avp, b, iters=10, residual_tol=1e-10, x0=None):
+    def traced(Avp, b, iters=10, residual_tol=1e-10, x0=None, stop="relative"):
         trace = [(b @ b).item()]
         # the same CG, re-run for each iteration count to read the true r·r after it
         for k in range(1, iters + 1):
@@ -37,7 +37,7 @@ def main() -> None:
             r = b - Avp(x)
             trace.append((r @ r).item())
         traces.append(trace)
-        return solve(Avp, b, iters=iters, residual_tol=residual_tol, x0=x0)
+        return solve(Avp, b, iters=iters, residual_tol=residual_tol, x0=x0, stop=stop)
 
     npg.conjugate_gradient = traced
     register_configs()

@@ -138,8 +138,10 @@ class PolicyGradientConfig:
     damping: float = 1e-4
     cg_iters: int = 10
     cg_init: str = "zero"  # zero: CG from x0 = 0 (spec, mjrl 2018); gradient: from x0 = g (later mjrl)
+    cg_stop: str = "relative"  # relative: r.r <= 1e-10 g.g before each CG iteration; absolute: r.r < 1e-10 after (mjrl)
     gamma: float = 0.995
     gae_lambda: float = 0.97
+    flat_advantages: str = "zero"  # every sampled reward equal: zero (no RL term) or whiten (mjrl: whitened noise)
     # demo term of eq. 6 (lam0 = 0: NPG)
     lam0: float = 0.1
     lam1: float = 0.95

@@ -91,6 +91,8 @@ def test_bad_config_is_refused_at_start(tmp_path):
     ("algo.bc_candidates=0", "algo.bc_candidates must be >= 1, got 0"),
     ("algo.value_batch_size=0", "algo.bc_batch_size/value_batch_size/value_epochs must be >= 1 each, got (32, 0, 2)"),
     ("algo.cg_init=ones", "algo.cg_init must be zero or gradient, got 'ones'"),
+    ("algo.cg_stop=never", "algo.cg_stop must be relative or absolute, got 'never'"),
+    ("algo.flat_advantages=keep", "algo.flat_advantages must be zero or whiten, got 'keep'"),
     ("algo.cg_iters=0", "algo.cg_iters/damping must be cg_iters >= 1, damping >= 0, got (0, 0.0001)"),
     ("algo.hidden_sizes=[]", "algo.hidden_sizes must be a non-empty list of sizes >= 1, got []"),
     ("algo.value_lr=0", "algo.bc_lr/value_lr/value_weight_decay must be learning rates > 0"),

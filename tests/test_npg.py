@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 import torch
 from torch import nn
@@ -112,6 +113,43 @@ def test_cg_from_a_start_takes_one_hand_computed_step_then_converges():
     assert torch.equal(conjugate_gradient(lambda v: A @ v, b, x0=solution), solution)  # r0 ≈ 0, below the stop: no iteration
 
 
+def mjrl_cg_solve(f_Ax, b, cg_iters=10, residual_tol=1e-10):
+    """mjrl's cg_solve (mjrl/utils/cg_solve.py), transcribed: the test comes after each update."""
+    x, r = np.zeros_like(b), b.copy()
+    p, rdotr = r.copy(), r.dot(r)
+    for _ in range(cg_iters):
+        z = f_Ax(p)
+        v = rdotr / p.dot(z)
+        x += v * p
+        r -= v * z
+        newrdotr = r.dot(r)
+        p = r + newrdotr / rdotr * p
+        rdotr = newrdotr
+        if rdotr < residual_tol:
+            break
+    return x
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-6, 1e-9])
+def test_cg_absolute_stop_is_mjrls_cg_solve(scale):
+    """stop="absolute" gives mjrl's x for any scale of b; for b·b below the tolerance that is
+    one iteration, the Cauchy step (bᵀb / bᵀAb) b, where the relative stop still solves."""
+    torch.manual_seed(2)
+    Q = torch.randn(8, 8, dtype=DTYPE)
+    A = Q.T @ Q + 0.1 * torch.eye(8, dtype=DTYPE)
+    b = scale * torch.randn(8, dtype=DTYPE)
+    x = conjugate_gradient(lambda v: A @ v, b, stop="absolute")
+    expected = mjrl_cg_solve(lambda v: A.numpy() @ v, b.numpy())
+    np.testing.assert_allclose(x.numpy(), expected, rtol=1e-10, atol=0)
+    relative = conjugate_gradient(lambda v: A @ v, b, stop="relative")
+    if scale == 1e-9:  # b·b ≈ 1e-17: mjrl stops after its first iteration
+        torch.testing.assert_close(x, (b @ b) / (b @ A @ b) * b, atol=0, rtol=1e-12)
+        assert (relative - x).norm() > 0.1 * x.norm()
+    torch.testing.assert_close(relative / scale, conjugate_gradient(lambda v: A @ v, b / scale), atol=0, rtol=1e-9)
+    with pytest.raises(ValueError, match="stop must be 'relative' or 'absolute', got 'never'"):
+        conjugate_gradient(lambda v: A @ v, b, stop="never")
+
+
 def test_cg_init_gradient_steps_along_one_cg_iteration_from_g(problem):
     pi, obs, objective, kl_fn, (mu_old, ls_old) = problem
     damping, delta = 1e-4, 1e-3
@@ -180,7 +218,7 @@ def test_zero_gradient_is_skipped(problem):
 @pytest.mark.parametrize("residual_tol", [0.0, 1e-10])
 def test_gradient_scale_invariance(problem, scale, residual_tol):
     """c·g gives the same step, also for a g far below CG's tolerance in absolute
-    terms (mjrl's absolute r·r < 1e-10 returns no step for g·g < 1e-10)."""
+    terms (mjrl's absolute test, cg_stop="absolute", stops there after one iteration)."""
     pi, obs, objective, kl_fn, _ = problem
     g = flat_grad(objective(), pi.parameters()).detach()
     state = {k: v.clone() for k, v in pi.state_dict().items()}

@@ -54,6 +54,23 @@ def test_no_reward_signal_never_steps_along_noise(weighting):
 
 
 @needs_shared
+def test_flat_advantages_whiten_steps_along_the_baselines_noise_as_mjrl():
+    """flat_advantages="whiten" (mjrl): the same no-reward batch gets unit-scale advantages, so the
+    paper's weight max A is no longer 0 and a full step is taken along the baseline's error."""
+    torch.manual_seed(0)
+    demos = load_demos(DOOR_DEMOS, "door")[:2]
+    env = make_env("door", num_envs=2, reward="sparse", seed=0, threads=1)
+    agent = PolicyGradientAgent(PolicyGradientConfig(bc_epochs=1, flat_advantages="whiten"), env, demos)
+    agent.pretrain()
+    batch = no_reward_batch(agent, env)
+    before = [p.detach().clone() for p in agent.policy.parameters()]
+    metrics = agent.update(batch)
+    assert metrics["npg/rl_signal"] == 0.0 and metrics["npg/skipped"] == 0.0
+    assert metrics["npg/demo_weight"] > 0.0  # 0.1 x the largest whitened advantage
+    assert any(not torch.equal(a, b) for a, b in zip(before, agent.policy.parameters()))
+
+
+@needs_shared
 def test_bc_candidates_keeps_the_clone_whose_rollouts_score_best():
     """Most successes first, then the highest return; one candidate needs no rollouts."""
     torch.manual_seed(0)

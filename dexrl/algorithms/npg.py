@@ -25,9 +25,11 @@ from ..config import PolicyGradientConfig
 from ..losses import DAPGLoss, behaviour_cloning, gaussian_kl, set_normalisation_from_demos
 from ..losses.bc import LOSS_TYPES
 from ..losses.dapg import WEIGHTINGS
-from ..optim.npg import CG_INITS, STEP_RULES, NaturalGradient
+from ..optim.npg import CG_INITS, CG_STOPS, STEP_RULES, NaturalGradient
 from ..policies import GaussianMLP, make_actor, policy_record
 from ..policies.value import ValueBaseline, ValueFitter, make_value_module
+
+FLAT_ADVANTAGES = ("zero", "whiten")  # PolicyGradientConfig.flat_advantages values
 
 
 def demo_tensors(demos: list[dict]) -> TensorDict:
@@ -49,6 +51,9 @@ class PolicyGradientAgent:
             (cfg.weighting in WEIGHTINGS, "algo.weighting", " or ".join(WEIGHTINGS), cfg.weighting),
             (cfg.step_rule in STEP_RULES, "algo.step_rule", " or ".join(STEP_RULES), cfg.step_rule),
             (cfg.cg_init in CG_INITS, "algo.cg_init", " or ".join(CG_INITS), cfg.cg_init),
+            (cfg.cg_stop in CG_STOPS, "algo.cg_stop", " or ".join(CG_STOPS), cfg.cg_stop),
+            (cfg.flat_advantages in FLAT_ADVANTAGES, "algo.flat_advantages", " or ".join(FLAT_ADVANTAGES),
+             cfg.flat_advantages),
             (0 < cfg.gamma <= 1 and 0 <= cfg.gae_lambda <= 1, "algo.gamma/gae_lambda",
              "gamma in (0, 1], gae_lambda in [0, 1]", (cfg.gamma, cfg.gae_lambda)),
             (cfg.lam0 >= 0 and 0 < cfg.lam1 <= 1, "algo.lam0/lam1", "lam0 >= 0, lam1 in (0, 1]", (cfg.lam0, cfg.lam1)),
@@ -81,7 +86,8 @@ class PolicyGradientAgent:
                        average_gae=False)
         self.loss = DAPGLoss(self.actor, weighting=cfg.weighting, lam0=cfg.lam0, lam1=cfg.lam1)
         self.optimizer = NaturalGradient(self.policy.parameters(), step_size=cfg.step_size, damping=cfg.damping,
-                                         cg_iters=cfg.cg_iters, step_rule=cfg.step_rule, cg_init=cfg.cg_init)
+                                         cg_iters=cfg.cg_iters, step_rule=cfg.step_rule, cg_init=cfg.cg_init,
+                                         cg_stop=cfg.cg_stop)
         self.iteration = 0  # RL updates made: k in lam1^k
 
     # -- behaviour cloning -----------------------------------------------------
@@ -133,10 +139,12 @@ class PolicyGradientAgent:
         advantage = rl["advantage"][:, 0]
         rewards = batch["next", "reward"][mask]
         # every reward equal (a sparse reward never reached): the advantages are only the
-        # baseline's fitting error, and whitening would blow that noise up to unit scale
+        # baseline's fitting error, and whitening blows that noise up to unit scale;
+        # flat_advantages="whiten" does so anyway, as mjrl does
         signal = bool(rewards.max() > rewards.min())
         whitened = (advantage - advantage.mean()) / (advantage.std() + 1e-6)
-        rl["advantage"] = whitened if signal else torch.zeros_like(advantage)
+        keep = signal or self.cfg.flat_advantages == "whiten"
+        rl["advantage"] = whitened if keep else torch.zeros_like(advantage)
         inputs = TensorDict(rl=rl.exclude("step_count"), iteration=torch.tensor(self.iteration - 1), batch_size=[])
         if self.demos is not None and self.cfg.lam0 > 0:
             inputs["demo"] = self.demos

@@ -19,10 +19,11 @@ from typing import Callable, Iterable, Literal
 import torch
 from torch import Tensor
 
-__all__ = ["CG_INITS", "STEP_RULES", "conjugate_gradient", "flat_grad", "NaturalGradient"]
+__all__ = ["CG_INITS", "CG_STOPS", "STEP_RULES", "conjugate_gradient", "flat_grad", "NaturalGradient"]
 
 STEP_RULES = ("eq4", "kl")  # NaturalGradient's step_rule values
 CG_INITS = ("zero", "gradient")  # and its cg_init values
+CG_STOPS = ("relative", "absolute")  # and its cg_stop values
 
 
 def conjugate_gradient(
@@ -31,23 +32,30 @@ def conjugate_gradient(
     iters: int = 10,
     residual_tol: float = 1e-10,
     x0: Tensor | None = None,
+    stop: Literal["relative", "absolute"] = "relative",
 ) -> Tensor:
     """Solve A x = b for symmetric positive-definite A given only x ↦ A x.
 
-    Starts from ``x0`` (default 0: then b = 0 returns zeros without calling ``Avp``)
-    and stops early once r·r <= ``residual_tol`` · b·b. The tolerance is relative, so
-    c·b gives c·x for any scale c: mjrl's ``cg_solve`` stops at an absolute
-    r·r < 1e-10, which returns x = 0 (no step at all) for any b with b·b < 1e-10,
-    e.g. DAPG's demo term alone once its weight λ0 λ1^k has decayed.
+    Starts from ``x0`` (default 0); b = 0 from x0 = 0 returns zeros without calling ``Avp``.
+    ``stop="relative"`` (default): stop before an iteration once r·r <= ``residual_tol`` · b·b,
+    so c·b gives c·x for any scale c. ``stop="absolute"``: mjrl's ``cg_solve``, which tests
+    r·r < ``residual_tol`` after each iteration, so at least one is made; for a small b
+    (b·b below the tolerance, e.g. DAPG's demo term alone once λ0 λ1^k has decayed) that
+    one iteration returns the Cauchy step (bᵀb / bᵀAb) b instead of the ten-iteration solve.
     A is never formed: for a policy it would be n_params² entries.
     """
+    if stop not in CG_STOPS:
+        raise ValueError(f"stop must be {' or '.join(map(repr, CG_STOPS))}, got {stop!r}")
     x = torch.zeros_like(b) if x0 is None else x0.clone()
     r = b.clone() if x0 is None else b - Avp(x)  # residual b - A x
     p = r.clone()  # search direction
     rdotr = r @ r
-    stop = residual_tol * (b @ b)
+    if rdotr == 0:  # already solved (b = 0 from x0 = 0): nothing to do in either rule
+        return x
+    relative = stop == "relative"
+    tol = residual_tol * (b @ b) if relative else residual_tol
     for _ in range(iters):
-        if rdotr <= stop:
+        if relative and rdotr <= tol:
             break
         Ap = Avp(p)
         alpha = rdotr / (p @ Ap)
@@ -56,6 +64,8 @@ def conjugate_gradient(
         new_rdotr = r @ r
         p = r + (new_rdotr / rdotr) * p
         rdotr = new_rdotr
+        if not relative and rdotr < tol:
+            break
     return x
 
 
@@ -92,8 +102,9 @@ class NaturalGradient:
       reading, as in TRPO); the step is sqrt(2) times larger.
 
     Scale invariance: x is linear in g and α ∝ 1/sqrt(gᵀF⁻¹g), so replacing g
-    by c·g (c > 0) leaves α x unchanged; only the direction of g matters
-    (CG's early stop is relative to gᵀg for this reason).
+    by c·g (c > 0) leaves α x unchanged; only the direction of g matters.
+    ``cg_stop="relative"`` (default) keeps that true of CG's early stop too;
+    ``cg_stop="absolute"`` is mjrl's test (see :func:`conjugate_gradient`).
 
     ``damping`` adds damping·v to every Fisher-vector product, keeping F
     positive definite when the sample Fisher is (near) singular.
@@ -114,11 +125,14 @@ class NaturalGradient:
         step_rule: Literal["eq4", "kl"] = "eq4",
         residual_tol: float = 1e-10,
         cg_init: Literal["zero", "gradient"] = "zero",
+        cg_stop: Literal["relative", "absolute"] = "relative",
     ):
         if step_rule not in STEP_RULES:
             raise ValueError(f"step_rule must be {' or '.join(map(repr, STEP_RULES))}, got {step_rule!r}")
         if cg_init not in CG_INITS:
             raise ValueError(f"cg_init must be {' or '.join(map(repr, CG_INITS))}, got {cg_init!r}")
+        if cg_stop not in CG_STOPS:
+            raise ValueError(f"cg_stop must be {' or '.join(map(repr, CG_STOPS))}, got {cg_stop!r}")
         if step_size <= 0:
             raise ValueError(f"step_size must be > 0, got {step_size}")
         self.params = [p for p in params if p.requires_grad]
@@ -128,6 +142,7 @@ class NaturalGradient:
         self.step_rule = step_rule
         self.residual_tol = residual_tol
         self.cg_init = cg_init
+        self.cg_stop = cg_stop
         self._numel = sum(p.numel() for p in self.params)
 
     def _gradient(self, surrogate: Tensor) -> Tensor:
@@ -185,7 +200,8 @@ class NaturalGradient:
 
         Fvp = self.fisher_vector_product(kl_fn)
         x0 = g if self.cg_init == "gradient" else None
-        x = conjugate_gradient(Fvp, g, iters=self.cg_iters, residual_tol=self.residual_tol, x0=x0)
+        x = conjugate_gradient(Fvp, g, iters=self.cg_iters, residual_tol=self.residual_tol, x0=x0,
+                               stop=self.cg_stop)
         if not torch.isfinite(x).all():
             return skip("non-finite natural gradient (CG)")
         gFg = (g @ x).item()  # ≈ gᵀF⁻¹g
