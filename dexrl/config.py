@@ -76,7 +76,8 @@ class GenerateConfig:
     task: TaskConfig = field(default_factory=lambda: TaskConfig("hammer"))
     policy: str = "???"  # a dexrl policy/checkpoint or an mjrl pickle
     episodes: int = 25  # successful episodes kept
-    noise: float = 0.1  # U[-noise, noise] added to each normalized action dimension at each step
+    noise: float = 0.1  # U[-noise, noise] added to each actuator at each step, in noise_units
+    noise_units: str = "actuator"  # actuator: its own units (rad, m; the paper); action: the normalized action
     seed: int = 0
     out: str = ""  # the HDF5 file to write; "": <run folder>/<task>-expert-v0.hdf5
     max_attempts: int = 0  # episodes rolled out at most; 0: 20 * episodes

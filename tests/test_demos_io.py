@@ -30,6 +30,7 @@ from dexrl.demos import (
 from dexrl.demos.generate import GenerationFailed, generate, generate_demos
 from dexrl.demos.replay import replay_demos
 from dexrl.envs import TASKS, make_env
+from dexrl.envs.model import load_model
 from dexrl.policies import GaussianMLP, load_policy
 
 DOOR = TASKS["door"]
@@ -268,6 +269,28 @@ def test_minari_download_then_found(tmp_path, monkeypatch):
 
 
 # -- expert demonstrations ------------------------------------------------------
+def hammer_half_ranges() -> np.ndarray:
+    """Hammer's actuator half-ranges (rad; 0.26 to 1.0), from the model's ctrlrange."""
+    lo, hi = load_model("hammer").actuator_ctrlrange.T
+    return (hi - lo) / 2
+
+
+@needs_shared
+def test_generate_noise_in_action_units_and_bad_units():
+    """noise_units="action": U[-0.1, 0.1] on the normalized action itself; the same draws as in
+    actuator units, scaled by the half-ranges."""
+    net = load_policy(expert("hammer"), 46, 26)
+    action = generate("hammer", net, episodes=1, noise=0.1, seed=0, noise_units="action").demos[0]
+    actuator = generate("hammer", net, episodes=1, noise=0.1, seed=0).demos[0]
+    with torch.no_grad():
+        mean = net(torch.as_tensor(action["observations"][:1], dtype=torch.float32))[0].double().numpy()[0]
+    first = action["actions"][0] - mean
+    assert np.abs(first).max() <= 0.1 + 1e-6
+    np.testing.assert_allclose(actuator["actions"][0] - mean, first / hammer_half_ranges(), atol=1e-5)
+    with pytest.raises(ValueError, match="noise_units must be actuator or action, got 'rad'"):
+        generate("hammer", net, episodes=1, noise_units="rad")
+
+
 @needs_shared
 def test_generate_hammer_expert_demos_replay_exactly(tmp_path):
     net = load_policy(expert("hammer"), 46, 26)
@@ -280,8 +303,9 @@ def test_generate_hammer_expert_demos_replay_exactly(tmp_path):
         assert set(d["init_state_dict"]) == {"qpos", "qvel", "board_pos"}
         with torch.no_grad():
             mean = net(torch.as_tensor(d["observations"], dtype=torch.float32))[0].double().numpy()
-        gap = np.abs(d["actions"] - mean)
-        assert gap.max() <= 0.1 + 1e-5 and gap.max() > 0.09  # the noise is there, and bounded
+        # the paper's noise: U[-0.1, 0.1] in each actuator's units (rad), i.e. 0.1 / half-range normalized
+        gap = np.abs(d["actions"] - mean) * hammer_half_ranges()
+        assert (gap.max(0) <= 0.1 + 1e-5).all() and (gap.max(0) > 0.08).all()  # there on every actuator, bounded
     boards = np.array([d["init_state_dict"]["board_pos"][2] for d in demos])
     assert len(set(boards)) == 3 and ((0.1 <= boards) & (boards <= 0.25)).all()  # fresh reset draws
     replay = replay_demos("hammer", demos)

@@ -6,9 +6,10 @@
       hand_dapg pickle, a dexrl or Minari HDF5 file, or a Minari dataset id
       (D4RL/door/human-v2, looked up in $DEXRL_DATA_DIR, $MINARI_DATASETS_PATH,
       ~/.minari/datasets).
-  dexrl-demos generate task=hammer policy=PATH episodes=25 noise=0.1 seed=0 [out=FILE]
+  dexrl-demos generate task=hammer policy=PATH episodes=25 noise=0.1 seed=0 [noise_units=action] [out=FILE]
       record successful episodes of the policy's mean action plus uniform action
-      noise U[-noise, noise] in a dexrl HDF5 demo file (default: in the run
+      noise U[-noise, noise] (in each actuator's units, rad or m, as the paper; or
+      noise_units=action: in the normalized action's) in a dexrl HDF5 demo file (default: in the run
       folder outputs/demos/generate/..., <task>-expert-v0.hdf5); print the kept
       episodes' mean return and success, then path=FILE as the last line.
 """
@@ -48,11 +49,11 @@ def run_generate(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateR
     out = Path(config.out) if config.out else run_dir / f"{config.task.name}-expert-v0.hdf5"
     try:
         result = generate(config.task.name, config.policy, config.episodes, config.noise, config.seed,
-                          max_attempts=config.max_attempts or None)
+                          max_attempts=config.max_attempts or None, noise_units=config.noise_units)
     except GenerationFailed as e:  # a user error: the wrong policy, or too much noise
         raise ValueError(str(e)) from None
     metadata = {"source": "dexrl-demos generate", "policy": str(config.policy), "noise": config.noise,
-                "seed": config.seed, "episodes_attempted": result.attempted}
+                "noise_units": config.noise_units, "seed": config.seed, "episodes_attempted": result.attempted}
     return save_demos(out, result.demos, config.task.name, metadata), result
 
 
@@ -62,7 +63,7 @@ def _generate(cfg) -> None:
     path, result = run_generate(config, Path(HydraConfig.get().runtime.output_dir))
     kept = len(result.demos)
     print(f"kept {kept} successful episodes of {result.attempted} rolled out "
-          f"({kept / result.attempted:.1%} success; noise {config.noise}, seed {config.seed})")
+          f"({kept / result.attempted:.1%} success; noise {config.noise} in {config.noise_units} units, seed {config.seed})")
     print(f"mean_return={result.returns.mean():.2f}")  # of the kept episodes
     print("success_rate=1.0000")  # of the kept episodes: only successes are kept
     print(f"path={path.resolve()}")

@@ -1,12 +1,15 @@
 """Expert demonstrations: a policy's mean action with the paper's uniform action noise.
 
-The paper recorded its demonstrations with uniform noise of 0.1 rad added to
-the actuators at each step, to widen the states they cover (and made pen's
-with an RL expert). Here the noise U[-noise, noise] is added per action
-dimension per step to the policy's *normalized* mean action (in [-1, 1] units,
-before the env clips it and maps it to the actuator ranges), so 0.1 is 0.1 rad
-only for an actuator whose half-range is 1 rad. The actions recorded are the
-noisy ones sent to the env, unclipped. Only successful episodes are kept.
+The paper recorded its demonstrations with uniform noise in [-0.1, 0.1] rad
+added to the actuators at each step, to widen the states they cover (and made
+pen's with an RL expert). ``noise_units="actuator"`` (default) does that: the
+noise U[-noise, noise] is in each actuator's own units (rad for the hinges, m
+for the arm's slides on door and relocate) and is added to the normalized
+action divided by the actuator's half-range. ``noise_units="action"`` adds it
+to the normalized action itself (in [-1, 1] units), as dexrl did before, so
+0.1 is 0.1 rad only for an actuator whose half-range is 1 rad (the hand's are
+0.26-1.5 rad). The actions recorded are the noisy ones sent to the env,
+unclipped. Only successful episodes are kept.
 """
 
 from __future__ import annotations
@@ -20,7 +23,9 @@ import torch
 from ..envs import TASKS, check_task, make_env
 from ..policies import GaussianMLP, load_policy
 
-__all__ = ["GenerateResult", "GenerationFailed", "generate", "generate_demos", "initial_states"]
+__all__ = ["NOISE_UNITS", "GenerateResult", "GenerationFailed", "generate", "generate_demos", "initial_states"]
+
+NOISE_UNITS = ("actuator", "action")  # generate()'s noise_units values
 
 
 class GenerationFailed(RuntimeError):
@@ -49,8 +54,10 @@ def initial_states(env) -> list[dict]:
 
 
 def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed: int = 0,
-             max_attempts: int | None = None, num_envs: int | None = None) -> GenerateResult:
-    """`episodes` successful episodes of the policy's mean action plus U[-noise, noise] action noise.
+             max_attempts: int | None = None, num_envs: int | None = None,
+             noise_units: str = "actuator") -> GenerateResult:
+    """`episodes` successful episodes of the policy's mean action plus U[-noise, noise] action noise
+    (in the actuators' units or the normalized action's: ``noise_units``, module docstring).
 
     policy_net: a GaussianMLP, or a policy file load_policy reads (dexrl or mjrl).
     Episodes run from fresh seeded resets to the horizon or the task's
@@ -66,6 +73,8 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     if not np.isfinite(noise) or noise < 0:
         raise ValueError(f"noise must be a finite number >= 0, got {noise!r}")
+    if noise_units not in NOISE_UNITS:
+        raise ValueError(f"noise_units must be {' or '.join(NOISE_UNITS)}, got {noise_units!r}")
     if not isinstance(policy_net, torch.nn.Module):
         policy_net = load_policy(Path(policy_net), task_cls.obs_dim, task_cls.act_dim)
     if isinstance(policy_net, GaussianMLP) and (policy_net.obs_dim, policy_net.act_dim) != (task_cls.obs_dim,
@@ -77,6 +86,8 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
     env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed)
     noise_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])  # apart from the env's generators
     horizon, n = env.horizon, num_envs
+    lo, hi = env.batch.model.actuator_ctrlrange.T
+    per_unit = 2.0 / (hi - lo) if noise_units == "actuator" else np.ones(task_cls.act_dim)  # -> normalized
     demos: list[dict] = []
     attempted = 0
     while len(demos) < episodes:
@@ -97,7 +108,7 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
             with torch.no_grad():
                 out = policy_net(o)
             mean = out[0] if isinstance(out, tuple) else out  # GaussianMLP gives (loc, scale)
-            a = mean + torch.from_numpy(noise_rng.uniform(-noise, noise, mean.shape)).to(mean.dtype)
+            a = mean + torch.from_numpy(noise_rng.uniform(-noise, noise, mean.shape) * per_unit).to(mean.dtype)
             a = a.to(torch.float32)
             act[t] = a.numpy()
             td = env.step(td.set("action", a))["next"]
@@ -127,6 +138,6 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
 
 
 def generate_demos(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed: int = 0,
-                   max_attempts: int | None = None) -> list[dict]:
+                   max_attempts: int | None = None, noise_units: str = "actuator") -> list[dict]:
     """The demos of :func:`generate` (see there)."""
-    return generate(task, policy_net, episodes, noise, seed, max_attempts).demos
+    return generate(task, policy_net, episodes, noise, seed, max_attempts, noise_units=noise_units).demos
