@@ -295,5 +295,11 @@ def test_killed_run_resumes_to_the_same_end(tmp_path):
     s_whole, s_cut = (json.loads((r / "summary.json").read_text()) for r in (whole, cut))
     assert {k: v for k, v in s_whole.items() if k != "wall_time_s"} == {k: v for k, v in s_cut.items()
                                                                          if k != "wall_time_s"}
-    changed = run_cli(*args, "resume=true", "seed=5", f"hydra.run.dir={cut}")
-    assert changed.returncode == 2 and "config differs from the saved one in: seed" in changed.stderr
+    changed = run_cli(*args, "resume=true", "seed=5", "algo.step_size=0.1", f"hydra.run.dir={cut}")
+    assert changed.returncode == 2 and "config differs from the saved one in: algo.step_size, seed" in changed.stderr
+    latest = cut / "checkpoints" / "iter_000006.pt"
+    latest.write_bytes(latest.read_bytes()[:1000])  # a truncated checkpoint: named, with the way out
+    broken = run_cli("algo=dapg", "iterations=8", "checkpoint_every=2", *TINY, "resume=true", f"hydra.run.dir={cut}")
+    assert broken.returncode == 2 and (f"checkpoint {latest} cannot be read (" in broken.stderr and
+                                       f"remove it to resume from the one before, {latest.parent}/iter_000004.pt"
+                                       in broken.stderr), broken.stderr

@@ -71,6 +71,12 @@ def sweep(tmp_path_factory) -> Path:
     (failed / ".hydra").mkdir(parents=True)
     (failed / ".hydra" / "config.yaml").write_text("task: {name: hammer}\nalgo: {name: dapg}\n")
     (failed / "error.txt").write_text("demo file /nowhere does not exist\n\nTraceback ...")
+    refused = root / "more" / "door-dapg-sparse" / "seed5"  # what a run refused at start leaves: Hydra's files
+    (refused / ".hydra").mkdir(parents=True)
+    (refused / ".hydra" / "config.yaml").write_text("task: {name: door}\nalgo: {name: dapg}\nreward: {type: sparse}\n"
+                                                     "seed: 5\n")
+    (refused / "run.lock").touch()
+    (refused / "train.log").touch()
     garbled = root / "more" / "relocate-dapg-sparse" / "seed0"
     (garbled / ".hydra").mkdir(parents=True)
     (garbled / ".hydra" / "config.yaml").write_text("task: [unclosed\n")
@@ -134,6 +140,7 @@ def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
     reasons = {s.path.parts[-2]: s.reason for s in result.skipped}
     assert reasons["hammer-npg-sparse"].startswith("summary.json is not valid JSON")
     assert reasons["hammer-dapg-sparse"] == "failed: demo file /nowhere does not exist"
+    assert reasons["door-dapg-sparse"].startswith("never started: no config.json, metrics or checkpoints")
     assert reasons["relocate-dapg-sparse"].startswith(".hydra/config.yaml is unreadable")
     (running,) = [r for r in result.runs if not r.finished]
     assert (running.task, running.seed, running.iterations_done, running.iterations_planned) == ("hammer", 3, 3, 100)
@@ -283,11 +290,26 @@ def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):
     p = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", str(tmp_path)], cwd=REPO,
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.splitlines()[0] == "10 runs (9 finished, 1 in progress), 3 skipped, 1 evaluations"
+    assert p.stdout.splitlines()[0] == "10 runs (9 finished, 1 in progress), 4 skipped, 1 evaluations"
     assert p.stdout.splitlines()[-1] == str(tmp_path / "report.html")
     missing = subprocess.run([sys.executable, "-m", "dexrl.cli.report", "/nowhere/runs"], cwd=REPO,
                              capture_output=True, text=True, timeout=300)
     assert missing.returncode == 2 and "dexrl-report: error: not a folder: /nowhere/runs" in missing.stderr
+
+
+def test_a_seed_found_in_two_folders_is_flagged_on_both(tmp_path):
+    """A run folder copied or made again elsewhere: both count as seeds, and both say so."""
+    a = write_run(tmp_path / "a", "door", "npg", "shaped", 0, n=140, train=[0.1])
+    b = write_run(tmp_path / "b", "door", "npg", "shaped", 0, n=150, train=[0.1])
+    write_run(tmp_path / "b", "door", "npg", "shaped", 1, n=160, train=[0.1])
+    report = write_report([tmp_path], tmp_path / "out")
+    warned = {r.path: r.warnings for r in report.runs}
+    assert warned[a] == [f"seed 0 of this method is also in {b}: Table I counts each as a seed"]
+    assert warned[b] == [f"seed 0 of this method is also in {a}: Table I counts each as a seed"]
+    assert warned[tmp_path / "b" / "door-npg-shaped" / "seed1"] == []
+    p = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(tmp_path), "--out", str(tmp_path / "out")],
+                       cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert f"warning {a}: seed 0 of this method is also in {b}" in p.stderr
 
 
 def test_the_report_never_imports_the_training_code(sweep, tmp_path):

@@ -12,7 +12,7 @@ from omegaconf import OmegaConf
 
 from dexrl.cli._hydra import CONF_DIR, register_configs, threads_per_job
 import dexrl.experiment.experiment as experiment_module
-from dexrl.experiment import Experiment
+from dexrl.experiment import Experiment, RunRefused
 
 REPO = Path(__file__).resolve().parents[1]
 BUDGET = ["iterations=1", "trajectories_per_iter=2", "num_envs=2", "eval.episodes=2", "eval.every=1", "wandb=false",
@@ -70,7 +70,7 @@ def test_resume_skips_a_finished_run_and_extends_a_shorter_one(tmp_path, monkeyp
         raise AssertionError("an env was built before the config was checked")
 
     monkeypatch.setattr(experiment_module, "make_env", no_work)
-    with pytest.raises(ValueError, match="config differs from the saved one in: seed"):
+    with pytest.raises(RunRefused, match="config differs from the saved one in: seed"):
         Experiment(OmegaConf.to_object(composed(*TINY, "iterations=3", "resume=true", "seed=1")), run)
     with pytest.raises(ValueError, match="resume=true with iterations=1, but the run in .* is at iteration 2 "
                                          "already: ask for iterations >= 2"):
@@ -115,6 +115,7 @@ def test_joblib_sweep_keeps_the_others_results_when_a_job_fails_and_a_rerun_skip
         assert f"env_steps=400 wall_time_s={s['wall_time_s']}" in again.stdout
     refused = sweep("task=door", "algo=npg", "seed=0", "resume=false", *BUDGET, sweep_dir=tmp_path)
     assert refused.returncode != 0 and "already holds checkpoints: pass resume=true" in refused.stderr
+    assert not (done[0] / "error.txt").exists()  # the finished run in that folder is not marked failed
 
 
 def test_a_single_run_does_not_resume_by_default():

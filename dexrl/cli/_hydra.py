@@ -16,6 +16,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig,
                       demos_read, run_name)
+from ..experiment import RunRefused
 
 
 def _conf_dir() -> Path:
@@ -66,7 +67,8 @@ def friendly_errors(prog: str):
     """Print 'prog: error: message' and exit 2 for a user error, before any work is lost.
 
     In a sweep, a job's error is written to error.txt in its run folder and
-    raised instead, so that Hydra marks that job failed and runs the others.
+    raised instead, so that Hydra marks that job failed and runs the others;
+    a RunRefused leaves the folder as it is, since the run in it is another's.
     """
 
     def wrap(fn):
@@ -74,15 +76,16 @@ def friendly_errors(prog: str):
         def run(*args, **kwargs):
             failure = _sweep_failure_file()
             if failure is not None:
-                failure.unlink(missing_ok=True)
+                failure.unlink(missing_ok=True)  # an earlier attempt's error
             try:
                 return fn(*args, **kwargs)
             except Exception as e:
                 message = e.args[0] if isinstance(e, KeyError) and e.args else (str(e).splitlines() or [""])[0]
                 message = message or type(e).__name__
                 if failure is not None:
-                    failure.parent.mkdir(parents=True, exist_ok=True)
-                    failure.write_text(f"{message}\n\n{traceback.format_exc()}")
+                    if not isinstance(e, RunRefused):
+                        failure.parent.mkdir(parents=True, exist_ok=True)
+                        failure.write_text(f"{message}\n\n{traceback.format_exc()}")
                     print(f"{prog}: error in {failure.parent}: {message}", file=sys.stderr)
                     raise
                 if not isinstance(e, USER_ERRORS) or os.environ.get("DEXRL_DEBUG"):

@@ -26,6 +26,9 @@ def main(argv=None) -> None:
           f"{len(report.skipped)} skipped, {len(report.evaluations)} evaluations")
     for skipped in report.skipped:
         print(f"skipped {skipped.path}: {skipped.reason}", file=sys.stderr)
+    for run in report.runs:
+        for warning in run.warnings:
+            print(f"warning {run.path}: {warning}", file=sys.stderr)
     for path in report.files:
         print(path)
 

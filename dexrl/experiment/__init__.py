@@ -2,7 +2,7 @@
 
 from ..config import (DemosConfig, EvalSettings, ExperimentConfig, PolicyGradientConfig, RewardConfig,
                      TaskConfig)
-from .experiment import Experiment
+from .experiment import Experiment, RunRefused
 
-__all__ = ["Experiment", "ExperimentConfig", "TaskConfig", "RewardConfig", "DemosConfig", "EvalSettings",
+__all__ = ["Experiment", "RunRefused", "ExperimentConfig", "TaskConfig", "RewardConfig", "DemosConfig", "EvalSettings",
            "PolicyGradientConfig"]

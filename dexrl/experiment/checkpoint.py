@@ -13,7 +13,10 @@ def save_checkpoint(directory: Path, iteration: int, state: dict) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / f"iter_{iteration:06d}.pt"
     tmp = path.with_suffix(".tmp")
-    torch.save(state, tmp)
+    with open(tmp, "wb") as f:
+        torch.save(state, f)
+        f.flush()
+        os.fsync(f.fileno())  # on disk before the rename makes it the latest: a power cut leaves the older one
     os.replace(tmp, path)
     for old in sorted(directory.glob("iter_*.pt"))[:-KEEP]:
         old.unlink()
@@ -31,4 +34,13 @@ def checkpoint_iteration(path: Path) -> int:
 
 
 def load_checkpoint(path: Path) -> dict:
-    return torch.load(path, map_location="cpu", weights_only=True)
+    """The checkpoint's state; a ValueError naming the file (and the one before it) if it cannot be read."""
+    path = Path(path)
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # truncated, overwritten or not a checkpoint: torch's errors vary
+        older = [p for p in sorted(path.parent.glob("iter_*.pt")) if p.name < path.name]
+        fix = (f"remove it to resume from the one before, {older[-1]}" if older else
+               "remove it (and resume=true starts the run afresh), or choose another run folder")
+        reason = (str(e).splitlines() or [type(e).__name__])[0]
+        raise ValueError(f"checkpoint {path} cannot be read ({reason}): {fix}") from None

@@ -45,6 +45,13 @@ RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress", "threads"})  
 NUMERIC_PACKAGES = ("mujoco", "torch", "torchrl", "tensordict", "numpy")  # what a run's numbers depend on
 
 
+class RunRefused(ValueError):
+    """The run folder holds another run (or one in use): nothing of it was touched.
+
+    In a sweep no error.txt is written for it, which would mark that other run failed.
+    """
+
+
 def first_iteration_reaching(history: list[dict], key: str, goal: float = SUCCESS_GOAL) -> Optional[int]:
     """The first iteration >= 1 whose `key` is at least goal, or None.
 
@@ -81,6 +88,18 @@ def validate(cfg: ExperimentConfig) -> None:
     refuse_bad_values(checks)
 
 
+def _changed_keys(saved: dict, now: dict, prefix: str = "") -> list[str]:
+    """The dotted keys whose values differ between two nested configs, sorted."""
+    changed = []
+    for k in sorted(set(saved) | set(now)):
+        a, b = saved.get(k), now.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            changed += _changed_keys(a, b, f"{prefix}{k}.")
+        elif a != b:
+            changed.append(f"{prefix}{k}")
+    return changed
+
+
 def claim_run_folder(run_dir: Path) -> IO:
     """Lock run_dir/run.lock for this run; refuse a folder that another running process holds.
 
@@ -94,8 +113,9 @@ def claim_run_folder(run_dir: Path) -> IO:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         lock.close()
-        raise ValueError(f"run folder {run_dir} is in use by another running dexrl process: wait for it, or "
-                         "choose another run folder (e.g. hydra.run.dir=...)") from None
+        raise RunRefused(f"run folder {run_dir} is in use by another running dexrl process: wait for it, or "
+                         "choose another run folder (hydra.run.dir=...; in a sweep whose jobs share a folder, "
+                         "hydra.sweep.subdir=...)") from None
     return lock
 
 
@@ -125,13 +145,13 @@ class Experiment:
         self.checkpoint_dir = self.run_dir / "checkpoints"
         resume_from = latest_checkpoint(self.checkpoint_dir)
         if resume_from is not None and not cfg.resume:
-            raise ValueError(f"run folder {self.run_dir} already holds checkpoints: pass resume=true to continue "
+            raise RunRefused(f"run folder {self.run_dir} already holds checkpoints: pass resume=true to continue "
                              "it, or choose another run folder")
         if resume_from is not None:  # before any work: a changed config or a shorter run is refused at once
             self._check_same_run()
             reached = checkpoint_iteration(resume_from)
             if reached > planned_iterations(cfg):
-                raise ValueError(f"resume=true with iterations={cfg.iterations}, but the run in {self.run_dir} is "
+                raise RunRefused(f"resume=true with iterations={cfg.iterations}, but the run in {self.run_dir} is "
                                  f"at iteration {reached} already: ask for iterations >= {reached}")
         self.finished = self._finished_summary() if cfg.resume else None
         if self.finished is not None:
@@ -181,10 +201,11 @@ class Experiment:
         elif isinstance(saved.get("demos"), dict):  # saved before demos.name existed
             saved["demos"]["name"] = saved_demos_name(saved["demos"])
         free = RESUMABLE_CHANGES
-        changed = sorted(k for k in set(saved) | set(now) if k not in free and saved.get(k) != now.get(k))
+        changed = [k for k in _changed_keys(saved, now) if k not in free]
         if changed:
-            raise ValueError(f"resume=true in {self.run_dir}, but the config differs from the saved one in: "
-                             f"{', '.join(changed)} (only {', '.join(sorted(free))} may change)")
+            raise RunRefused(f"resume=true in {self.run_dir}, but the config differs from the saved one in: "
+                             f"{', '.join(changed)} (only {', '.join(sorted(free))} may change; in a sweep, jobs "
+                             "that differ only there share a folder: give them hydra.sweep.subdir=...)")
 
     def _finished_summary(self) -> Optional[dict]:
         """The saved summary if this run already ended at the requested iteration, else None."""

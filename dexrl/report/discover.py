@@ -6,7 +6,7 @@ import yaml
 
 from .evaluations import EPISODES, Evaluation, read_evaluation
 from .grid import GRID_CSV
-from .runs import FAILURE_FILE, Run, Skipped, label_variants, read_run
+from .runs import FAILURE_FILE, Run, Skipped, flag_repeated_seeds, label_variants, read_run
 
 RUN_FILES = ("config.json", "summary.json", FAILURE_FILE)
 
@@ -44,4 +44,5 @@ def discover(dirs: list[Path]) -> tuple[list[Run], list[Evaluation], list[Skippe
         elif not kind:
             pending[:0] = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith("."))
     label_variants(runs)
+    flag_repeated_seeds(runs)
     return runs, evaluations, skipped

@@ -2,7 +2,8 @@
 
     finished     summary.json, written when the run ends
     in progress  no summary.json yet, or one from before the run was resumed for more iterations: the metrics so far
-    skipped      a broken summary.json, no readable config, or a failed sweep job (error.txt)
+    skipped      a broken summary.json, no readable config, a failed sweep job (error.txt), or a run
+                 that never started (refused at start: only Hydra's files in its folder)
 
 Runs of one task, algorithm, reward and demos that differ in a setting which
 changes what they learn (say algo.step_size=0.1 and 0.2) are different
@@ -200,6 +201,9 @@ def read_run(path: Path) -> Union[Run, Skipped]:
     if missing:
         return Skipped(path, why if config is None and summary is None else
                        f"neither summary.json nor the config gives {', '.join(missing)}")
+    started = [path / "config.json", *path.glob("checkpoints/*.pt"), *path.glob("metrics/scalars/**/*.csv")]
+    if summary is None and not any(f.is_file() for f in started):
+        return Skipped(path, "never started: no config.json, metrics or checkpoints (refused at start?)")
     scalars = path / "metrics" / "scalars"
     warnings = [] if config is not None else [f"config: {why}"]
     curves = {}
@@ -213,3 +217,16 @@ def read_run(path: Path) -> Union[Run, Skipped]:
     demos = recorded_demos_name(config or {})
     return Run(path=path, **identity, demos=demos, config=config or {}, summary=summary, curves=curves,
                env_steps=env_steps, updated=_updated(path), videos=sorted(path.rglob("*.mp4")), warnings=warnings)
+
+
+def flag_repeated_seeds(runs: list[Run]) -> None:
+    """Warn on each run whose method has another run of the same seed (copied or re-made run folders):
+    Table I counts every run as one seed."""
+    by_seed: dict[tuple, list[Run]] = {}
+    for run in runs:
+        by_seed.setdefault((*run.key, run.seed), []).append(run)
+    for same in by_seed.values():
+        for run in same if len(same) > 1 else []:
+            others = ", ".join(str(r.path) for r in same if r is not run)
+            run.warnings.append(f"seed {run.seed} of this method is also in {others}: Table I counts each as a seed")
+
