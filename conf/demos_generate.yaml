@@ -1,4 +1,4 @@
-# dexrl-demos generate: expert demos with uniform action noise, written as a dexrl HDF5 file
+# dexrl-demos generate: expert demos with uniform action noise, written as dexrl's HDF5 demo file (Minari's layout)
 # (schema: dexrl.config.GenerateConfig)
 defaults:
   - generate_schema

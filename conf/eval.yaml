@@ -2,6 +2,7 @@
 defaults:
   - eval_schema
   - task: door
+  - reward: shaped
   - _self_
 
 policy: ???

@@ -43,6 +43,11 @@ class RenderConfig:
 
 
 @dataclass
+class RewardConfig:
+    type: str = "shaped"  # shaped | sparse
+
+
+@dataclass
 class EvalConfig:
     """dexrl-eval: roll out a policy with its mean action."""
 
@@ -50,8 +55,8 @@ class EvalConfig:
     policy: str = "???"  # a dexrl policy/checkpoint or an mjrl pickle
     episodes: int = 100
     seed: int = 0
-    reward: str = "shaped"
-    num_envs: int = 0  # 0: min(episodes, 100)
+    reward: RewardConfig = field(default_factory=RewardConfig)  # reward=shaped|sparse, as in training
+    num_envs: int = 0  # 0: min(episodes, 100); the episodes a seed gives depend on it
     threads: int = 0  # MuJoCo threads, 0: all cores
     stochastic: bool = False  # sample actions instead of the mean
     torch_threads: int = 1
@@ -82,11 +87,6 @@ class GenerateConfig:
     out: str = ""  # the HDF5 file to write; "": <run folder>/<task>-expert-v0.hdf5
     max_attempts: int = 0  # episodes rolled out at most; 0: 20 * episodes
     torch_threads: int = 1
-
-
-@dataclass
-class RewardConfig:
-    type: str = "shaped"  # shaped | sparse
 
 
 @dataclass

@@ -29,6 +29,11 @@ def test_eval_door_expert_succeeds_and_writes_episodes(tmp_path):
     assert len(data["per_episode"]) == 100
     assert data["success_rate"] == pytest.approx(float(last.split("=")[1]), abs=1e-4)
     assert all(e["success"] == (e["goal_steps"] > 25) for e in data["per_episode"])
+    sparse = run("dexrl.cli.eval", "task=door", f"policy={expert('door')}", "episodes=4", "reward=sparse",
+                 f"hydra.run.dir={tmp_path / 'sparse'}", cwd=tmp_path)
+    assert sparse.returncode == 0, sparse.stderr
+    episodes = json.loads((tmp_path / "sparse" / "episodes.json").read_text())["per_episode"]
+    assert all(e["return"] == e["goal_steps"] > 25 for e in episodes)  # sparse: 1 at each goal step
 
 
 @needs_shared
@@ -81,6 +86,8 @@ def test_eval_refuses_bad_policies_clearly(tmp_path):
 def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):
     p = run("dexrl.cli.demos", "replya", cwd=tmp_path)
     assert p.returncode == 2 and "expected a command (replay, generate), got 'replya'" in p.stderr
+    usage = run("dexrl.cli.demos", "--help", cwd=tmp_path)
+    assert usage.returncode == 0 and usage.stdout.startswith("dexrl-demos COMMAND key=value...")
     bad = tmp_path / "bad.pickle"
     bad.write_bytes(b"not a pickle")
     p = run("dexrl.cli.demos", "replay", "task=door", f"path={bad}", cwd=tmp_path)

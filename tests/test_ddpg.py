@@ -258,6 +258,11 @@ def test_two_iterations_end_to_end_and_the_policy_evaluates(tmp_path, algo, rewa
     assert (scalars / "eval" / "success_rate.csv").read_text().count("\n") == 3
     net = load_policy(run / "policy.pt", 39, 28)
     assert isinstance(net, DeterministicMLP) and net.hidden_sizes == (16, 16)
+    from_folder = load_policy(run, 39, 28)  # a run folder stands for its policy.pt
+    assert all(torch.equal(a, b) for a, b in zip(from_folder.state_dict().values(), net.state_dict().values()))
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="is a folder without policy.pt or checkpoints/iter_"):
+        load_policy(tmp_path / "empty", 39, 28)
     result = run_eval(EvalConfig(task=TaskConfig("door"), policy=str(run / "policy.pt"), episodes=2, threads=1),
                       tmp_path / "eval")
     episodes = result["per_episode"]

@@ -266,6 +266,8 @@ def test_bad_input_messages():
         make_env("door", reward="dense")
     with pytest.raises(TypeError, match="unknown option"):
         make_env("door", mass=2)
+    with pytest.raises(ValueError, match="seed must be an integer >= 0 or None, got -1"):
+        make_env("door", seed=-1)
     env = make_env("door", num_envs=2)
     td = env.reset()
     td["action"] = torch.zeros(2, 30)

@@ -80,6 +80,9 @@ def test_bad_config_is_refused_at_start(tmp_path):
     assert negative.returncode == 2 and "dexrl: error: algo.step_size must be > 0, got -1.0" in negative.stderr
     task = run_cli("task=drawer", out)
     assert task.returncode != 0 and "drawer" in task.stderr
+    schema = run_cli("algo=ddpg_schema", out)
+    assert schema.returncode == 2 and ("dexrl: error: algo=ddpg_schema is the schema the algo configs build on, not "
+                                       "an algorithm; valid algos: bc, bc_rl, dapg, dapg_released") in schema.stderr
     missing = run_cli("demos.path=/nowhere/demos.pickle", out)
     assert missing.returncode == 2 and "demo file /nowhere/demos.pickle does not exist" in missing.stderr
     assert not (tmp_path / "run" / "checkpoints").exists()
@@ -98,10 +101,14 @@ def test_bad_config_is_refused_at_start(tmp_path):
     ("algo.value_lr=0", "algo.bc_lr/value_lr/value_weight_decay must be learning rates > 0"),
     ("torch_threads=0", "torch_threads must be >= 1, got 0"),
     ("threads=-1", "threads must be >= 0 (0: all cores), got -1"),
+    ("seed=-1", "seed must be >= 0, got -1"),
+    ("algo=npg algo.rl=false", "algo.rl/bc_epochs must be rl=true or bc_epochs > 0 (else nothing is trained), "
+                               "got (False, 0)"),
+    ("algo=ddpg algo.rl=false", "algo.rl/pretrain_steps must be rl=true or pretrain_steps > 0"),
 ])
 def test_bad_algorithm_and_thread_values_are_refused_by_name(override, message):
     with pytest.raises(ValueError, match=re.escape(message)):
-        validate(composed(override))
+        validate(composed(*override.split()))
 
 
 @needs_shared

@@ -58,6 +58,8 @@ class PolicyGradientAgent:
              "gamma in (0, 1], gae_lambda in [0, 1]", (cfg.gamma, cfg.gae_lambda)),
             (cfg.lam0 >= 0 and 0 < cfg.lam1 <= 1, "algo.lam0/lam1", "lam0 >= 0, lam1 in (0, 1]", (cfg.lam0, cfg.lam1)),
             (cfg.bc_epochs >= 0, "algo.bc_epochs", ">= 0", cfg.bc_epochs),
+            (cfg.rl or cfg.bc_epochs > 0, "algo.rl/bc_epochs", "rl=true or bc_epochs > 0 (else nothing is trained)",
+             (cfg.rl, cfg.bc_epochs)),
             (cfg.bc_candidates >= 1, "algo.bc_candidates", ">= 1", cfg.bc_candidates),
             (len(cfg.hidden_sizes) >= 1 and min(cfg.hidden_sizes) >= 1, "algo.hidden_sizes",
              "a non-empty list of sizes >= 1", cfg.hidden_sizes),

@@ -9,9 +9,10 @@
   dexrl-demos generate task=hammer policy=PATH episodes=25 noise=0.1 seed=0 [noise_units=action] [out=FILE]
       record successful episodes of the policy's mean action plus uniform action
       noise U[-noise, noise] (in each actuator's units, rad or m, as the paper; or
-      noise_units=action: in the normalized action's) in a dexrl HDF5 demo file (default: in the run
-      folder outputs/demos/generate/..., <task>-expert-v0.hdf5); print the kept
-      episodes' mean return and success, then path=FILE as the last line.
+      noise_units=action: in the normalized action's) in dexrl's HDF5 demo file,
+      Minari's layout (default: in the run folder outputs/demos/generate/...,
+      <task>-expert-v0.hdf5); print the kept episodes' mean return and success,
+      then path=FILE as the last line.
 """
 
 import sys
@@ -73,6 +74,9 @@ COMMANDS = {"replay": (_replay, "demos_replay"), "generate": (_generate, "demos_
 
 
 def main() -> None:
+    if len(sys.argv) == 2 and sys.argv[1] in ("-h", "--help"):
+        print(__doc__)
+        return
     if len(sys.argv) < 2 or sys.argv[1] not in COMMANDS:
         got = repr(sys.argv[1]) if len(sys.argv) > 1 else "nothing"
         print(f"dexrl-demos: error: expected a command ({', '.join(COMMANDS)}), got {got}\n{__doc__}", file=sys.stderr)

@@ -34,6 +34,7 @@ def check_eval(cfg: EvalConfig) -> None:
     """Refuse bad values before any episode is run or filmed, naming the key and what was expected."""
     check_task(cfg.task.name)
     checks = [
+        (cfg.seed >= 0, "seed", ">= 0", cfg.seed),
         (cfg.episodes >= 1, "episodes", ">= 1", cfg.episodes),
         (not cfg.video or cfg.render.episodes >= 1, "render.episodes", ">= 1", cfg.render.episodes),
         (cfg.threads >= 0, "threads", ">= 0 (0: all cores)", cfg.threads),
@@ -58,7 +59,7 @@ def _setup(cfg: EvalConfig):
 def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:
     actor = _setup(cfg)
     num_envs = cfg.num_envs or min(cfg.episodes, 100)
-    env = make_env(cfg.task.name, num_envs=num_envs, reward=cfg.reward, seed=cfg.seed, threads=cfg.threads,
+    env = make_env(cfg.task.name, num_envs=num_envs, reward=cfg.reward.type, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
     stats = evaluate(env, actor, cfg.episodes, stochastic=cfg.stochastic)
     result = {"task": cfg.task.name, "mass_scale": cfg.task.mass_scale, "size_scale": cfg.task.size_scale,
@@ -81,7 +82,7 @@ def run_grid(cfg: EvalConfig, out_dir: Path) -> list[dict]:
     actor = _setup(cfg)
     masses = cfg.grid.mass or [_fixed("task.mass_scale", cfg.task.mass_scale)]
     sizes = cfg.grid.size or [_fixed("task.size_scale", cfg.task.size_scale)]
-    cells = robustness_grid(cfg.task.name, actor, masses, sizes, cfg.episodes, seed=cfg.seed, reward=cfg.reward,
+    cells = robustness_grid(cfg.task.name, actor, masses, sizes, cfg.episodes, seed=cfg.seed, reward=cfg.reward.type,
                             threads=cfg.threads, num_envs=cfg.num_envs, stochastic=cfg.stochastic)
     write_grid(cells, out_dir, title=f"{cfg.task.name}: {Path(cfg.policy).name}, {cfg.episodes} episodes per cell")
     return cells
@@ -91,7 +92,7 @@ def run_video(cfg: EvalConfig, out_dir: Path) -> list[dict]:
     """render.episodes videos, the evaluation's first episodes (same seed), as video_<k>.mp4."""
     r = cfg.render
     actor = _setup(cfg)
-    env = make_env(cfg.task.name, num_envs=r.episodes, reward=cfg.reward, seed=cfg.seed, threads=cfg.threads,
+    env = make_env(cfg.task.name, num_envs=r.episodes, reward=cfg.reward.type, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
     return record_episodes(env, actor, out_dir, width=r.width, height=r.height, camera=r.camera, fps=r.fps,
                            shadows=r.shadows, stochastic=cfg.stochastic)

@@ -23,6 +23,11 @@ from ._hydra import CONF_DIR, friendly_errors, register_configs
 @friendly_errors("dexrl")
 def _main(cfg) -> dict:
     logging.captureWarnings(True)  # skipped updates warn: into the run folder's train.log, not only stderr
+    algo = HydraConfig.get().runtime.choices.get("algo", "")
+    if algo.endswith("_schema"):  # registered in the algo group for the YAML files' defaults lists
+        options = sorted(p.stem for p in (Path(CONF_DIR) / "algo").glob("*.yaml"))
+        raise ValueError(f"algo={algo} is the schema the algo configs build on, not an algorithm; "
+                         f"valid algos: {', '.join(options)}")
     config: ExperimentConfig = OmegaConf.to_object(cfg)
     experiment = Experiment(config, Path(HydraConfig.get().runtime.output_dir))
     summary = experiment.run()

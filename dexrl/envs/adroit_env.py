@@ -62,6 +62,8 @@ class AdroitEnv(EnvBase):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if reward not in REWARDS:
             raise ValueError(f"unknown reward {reward!r}; valid rewards: {', '.join(REWARDS)}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise ValueError(f"seed must be an integer >= 0 or None, got {seed!r}")
         if not isinstance(threads, (int, np.integer)) or threads < 0:
             raise ValueError(f"threads must be an integer >= 0 (0: all cores), got {threads!r}")
         num_envs = int(num_envs)

@@ -74,6 +74,7 @@ def validate(cfg: ExperimentConfig) -> None:
     check_task(cfg.task.name)
     checks = [
         (cfg.reward.type in ("shaped", "sparse"), "reward.type", "shaped or sparse", cfg.reward.type),
+        (cfg.seed >= 0, "seed", ">= 0", cfg.seed),
         (cfg.iterations >= 0, "iterations", ">= 0", cfg.iterations),
         (cfg.trajectories_per_iter >= 1, "trajectories_per_iter", ">= 1", cfg.trajectories_per_iter),
         (cfg.num_envs >= 0, "num_envs", ">= 0 (0: trajectories_per_iter)", cfg.num_envs),

@@ -60,9 +60,22 @@ def save_policy(net: Policy, path) -> None:
     torch.save(policy_record(net), path)
 
 
+def _run_folder_policy(run_dir: Path) -> Path:
+    if (run_dir / "policy.pt").is_file():
+        return run_dir / "policy.pt"
+    checkpoints = sorted(run_dir.glob("checkpoints/iter_*.pt"))
+    if checkpoints:
+        return checkpoints[-1]
+    raise FileNotFoundError(f"policy {run_dir} is a folder without policy.pt or checkpoints/iter_*.pt: "
+                            "give a policy file, a checkpoint or a dexrl run folder")
+
+
 def load_policy(path, obs_dim: int | None = None, act_dim: int | None = None) -> Policy:
-    """A dexrl policy file, a dexrl run checkpoint (its policy) or an mjrl policy pickle."""
+    """A dexrl policy file, a dexrl run checkpoint (its policy) or an mjrl policy pickle; a run folder
+    stands for its policy.pt (written at the end), else its latest checkpoint."""
     path = Path(path)
+    if path.is_dir():
+        path = _run_folder_policy(path)
     if not path.is_file():
         raise FileNotFoundError(f"policy file {path} does not exist")
     if not zipfile.is_zipfile(path):
