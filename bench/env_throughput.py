@@ -8,7 +8,7 @@ init, tanh on the output so actions lie in [-1, 1]):
                  (same per-simulation models, same initial states; the replay
                  is checked to reproduce dexrl's states); env steps = mj_steps / 5
   (a1) one core:  the same replay with ``Rollout(nthread=1)``: (a) / (a1) is
-                 how much the machine's other cores add to the physics
+                 the physics' speed-up from all cores over one
   (a') batch:    the same replay as a Python loop of ``Batch.step(nstep=5)`` on
                  dexrl's own Batch (its bound fields), no observation, reward or
                  torch: what the per-step thread-pool dispatch costs
@@ -480,7 +480,7 @@ def ratio_text(rs: dict) -> str:
         lines.append(f"- (b) best (N={r['b']}) / (e) best ({r['e']} envs): {fmt(r)}; target > 1")
     for key, r in rs.items():
         if key.endswith("/a1"):
-            lines.append(f"- (a) / (a1) at nbatch={r['n']}, what the other cores add to one core's physics: {fmt(r)}")
+            lines.append(f"- (a) / (a1) at nbatch={r['n']}, the physics' speed-up from all cores over one: {fmt(r)}")
     return "\n".join(lines)
 
 

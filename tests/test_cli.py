@@ -33,7 +33,8 @@ def test_eval_door_expert_succeeds_and_writes_episodes(tmp_path):
                  f"hydra.run.dir={tmp_path / 'sparse'}", cwd=tmp_path)
     assert sparse.returncode == 0, sparse.stderr
     episodes = json.loads((tmp_path / "sparse" / "episodes.json").read_text())["per_episode"]
-    assert all(e["return"] == e["goal_steps"] > 25 for e in episodes)  # sparse: 1 at each goal step
+    assert all(e["return"] == e["goal_steps"] for e in episodes)  # sparse: 1 at each goal step
+    assert all(e["success"] for e in episodes)  # and the expert's episodes still succeed
 
 
 @needs_shared

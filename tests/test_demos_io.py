@@ -282,6 +282,8 @@ def test_generate_noise_in_action_units_and_bad_units():
     net = load_policy(expert("hammer"), 46, 26)
     action = generate("hammer", net, episodes=1, noise=0.1, seed=0, noise_units="action").demos[0]
     actuator = generate("hammer", net, episodes=1, noise=0.1, seed=0).demos[0]
+    np.testing.assert_array_equal(action["init_state_dict"]["qpos"], actuator["init_state_dict"]["qpos"])
+    np.testing.assert_array_equal(action["observations"][0], actuator["observations"][0])  # one episode's start
     with torch.no_grad():
         mean = net(torch.as_tensor(action["observations"][:1], dtype=torch.float32))[0].double().numpy()[0]
     first = action["actions"][0] - mean

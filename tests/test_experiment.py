@@ -126,6 +126,7 @@ def test_missing_demos_are_refused_with_where_else_to_get_them(tmp_path):
         f"demo file {pickle} does not exist; make some from an expert with `dexrl-demos generate task=pen "
         "policy=<expert> out=data/pen-expert-v0.hdf5`, then demos=expert; or read the human ones from Minari "
         "with demos=minari (D4RL/pen/human-v2)")
+    assert not (tmp_path / "run" / "config.json").exists()  # a run refused at setup leaves no trace for the report
     assert not (tmp_path / "run" / "checkpoints").exists()
 
 

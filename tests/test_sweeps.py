@@ -57,7 +57,9 @@ def test_threads_come_from_the_launchers_variable(monkeypatch):
 
 def test_resume_skips_a_finished_run_and_extends_a_shorter_one(tmp_path, monkeypatch):
     run = tmp_path / "run"
-    first = Experiment(OmegaConf.to_object(composed(*TINY, "threads=1")), run).run()
+    fresh = Experiment(OmegaConf.to_object(composed(*TINY, "threads=1")), run)
+    assert (run / "config.json").is_file()  # set up, not yet run: dexrl-report shows it in progress
+    first = fresh.run()
     saved = (run / "summary.json").read_text()
     metrics = (run / "metrics" / "scalars" / "env_steps.csv").read_text()
     again = Experiment(OmegaConf.to_object(composed(*TINY, "threads=2", "resume=true")), run)
@@ -116,6 +118,10 @@ def test_joblib_sweep_keeps_the_others_results_when_a_job_fails_and_a_rerun_skip
     refused = sweep("task=door", "algo=npg", "seed=0", "resume=false", *BUDGET, sweep_dir=tmp_path)
     assert refused.returncode != 0 and "already holds checkpoints: pass resume=true" in refused.stderr
     assert not (done[0] / "error.txt").exists()  # the finished run in that folder is not marked failed
+    (done[0] / "error.txt").write_text("an earlier failure of this run\n")
+    again_refused = sweep("task=door", "algo=npg", "seed=0", "resume=false", *BUDGET, sweep_dir=tmp_path)
+    assert again_refused.returncode != 0
+    assert (done[0] / "error.txt").read_text() == "an earlier failure of this run\n"  # the run's own, kept
 
 
 def test_a_single_run_does_not_resume_by_default():

@@ -2,7 +2,8 @@
 
 One iteration: GAE advantages on the sampled episodes (torchrl's estimator with
 the time-feature value baseline), whitened — or zero when every sampled reward
-is the same, so that no step follows the baseline's noise; the gradient of eq. 6 from
+is the same, so that no step follows the baseline's noise (flat_advantages="whiten":
+whitened anyway, as mjrl); the gradient of eq. 6 from
 `DAPGLoss` (its demo term vanishes for lam0 = 0, which is NPG); one normalized
 natural-gradient step; the log-std floor; the value baseline refitted on
 discounted returns. BC pretraining on the demonstrations comes first; with

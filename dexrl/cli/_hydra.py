@@ -68,15 +68,18 @@ def friendly_errors(prog: str):
 
     In a sweep, a job's error is written to error.txt in its run folder and
     raised instead, so that Hydra marks that job failed and runs the others;
-    a RunRefused leaves the folder as it is, since the run in it is another's.
+    a RunRefused leaves the folder's error.txt as it was (none, or the earlier
+    failure of the run in it), since that run is another's.
     """
 
     def wrap(fn):
         @functools.wraps(fn)
         def run(*args, **kwargs):
             failure = _sweep_failure_file()
-            if failure is not None:
-                failure.unlink(missing_ok=True)  # an earlier attempt's error
+            earlier = None  # an earlier attempt's error: gone once this one runs
+            if failure is not None and failure.is_file():
+                earlier = failure.read_text(errors="replace")
+                failure.unlink()
             try:
                 return fn(*args, **kwargs)
             except Exception as e:
@@ -86,6 +89,8 @@ def friendly_errors(prog: str):
                     if not isinstance(e, RunRefused):
                         failure.parent.mkdir(parents=True, exist_ok=True)
                         failure.write_text(f"{message}\n\n{traceback.format_exc()}")
+                    elif earlier is not None:  # the folder's own run failed before: it still has
+                        failure.write_text(earlier)
                     print(f"{prog}: error in {failure.parent}: {message}", file=sys.stderr)
                     raise
                 if not isinstance(e, USER_ERRORS) or os.environ.get("DEXRL_DEBUG"):

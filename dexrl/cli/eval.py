@@ -21,7 +21,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
 from ..config import EvalConfig, refuse_bad_values
-from ..envs import TASKS, check_task, make_env
+from ..envs import REWARDS, TASKS, check_task, make_env
 from ..evaluation import evaluate
 from ..policies import load_policy, policy_actor
 from ..report.grid import write_grid
@@ -35,6 +35,7 @@ def check_eval(cfg: EvalConfig) -> None:
     check_task(cfg.task.name)
     checks = [
         (cfg.seed >= 0, "seed", ">= 0", cfg.seed),
+        (cfg.reward.type in REWARDS, "reward.type", " or ".join(REWARDS), cfg.reward.type),
         (cfg.episodes >= 1, "episodes", ">= 1", cfg.episodes),
         (not cfg.video or cfg.render.episodes >= 1, "render.episodes", ">= 1", cfg.render.episodes),
         (cfg.threads >= 0, "threads", ">= 0 (0: all cores)", cfg.threads),
@@ -62,7 +63,8 @@ def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:
     env = make_env(cfg.task.name, num_envs=num_envs, reward=cfg.reward.type, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
     stats = evaluate(env, actor, cfg.episodes, stochastic=cfg.stochastic)
-    result = {"task": cfg.task.name, "mass_scale": cfg.task.mass_scale, "size_scale": cfg.task.size_scale,
+    result = {"task": cfg.task.name, "reward": cfg.reward.type, "mass_scale": cfg.task.mass_scale,
+              "size_scale": cfg.task.size_scale,
               "policy": str(cfg.policy), "episodes": cfg.episodes, "seed": cfg.seed,
               "success_rate": stats.success_rate, "mean_return": stats.mean_return,
               "per_episode": stats.as_records()}

@@ -5,10 +5,11 @@ added to the actuators at each step, to widen the states they cover (and made
 pen's with an RL expert). ``noise_units="actuator"`` (default) does that: the
 noise U[-noise, noise] is in each actuator's own units (rad for the hinges, m
 for the arm's slides on door and relocate) and is added to the normalized
-action divided by the actuator's half-range. ``noise_units="action"`` adds it
-to the normalized action itself (in [-1, 1] units), as dexrl did before, so
-0.1 is 0.1 rad only for an actuator whose half-range is 1 rad (the hand's are
-0.26-1.5 rad). The actions recorded are the noisy ones sent to the env,
+action divided by the actuator's half-range. The paper's "rad" does not say
+what the slides get; 0.1 m is the whole half-range of relocate's y slide.
+``noise_units="action"`` adds it to the normalized action itself (in [-1, 1]
+units), as dexrl did before, so 0.1 is 0.1 rad only for an actuator whose
+half-range is 1 rad (the hand's are 0.26-1.0 rad, door's arm rotation 1.5). The actions recorded are the noisy ones sent to the env,
 unclipped. Only successful episodes are kept.
 """
 
@@ -86,14 +87,14 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
     env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed)
     noise_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])  # apart from the env's generators
     horizon, n = env.horizon, num_envs
-    lo, hi = env.batch.model.actuator_ctrlrange.T
-    per_unit = 2.0 / (hi - lo) if noise_units == "actuator" else np.ones(task_cls.act_dim)  # -> normalized
+    per_unit = 1.0 / env._act_rng if noise_units == "actuator" else np.ones(task_cls.act_dim)  # -> normalized
     demos: list[dict] = []
     attempted = 0
     while len(demos) < episodes:
         if attempted >= max_attempts:
             raise GenerationFailed(
                 f"the policy succeeded on {len(demos)} of {attempted} {task} episodes with noise {noise} "
+                f"({noise_units} units) "
                 f"(needed {episodes}); raise max_attempts or lower the noise, or check the policy is a {task} expert")
         td = env.reset()
         starts = initial_states(env)

@@ -46,9 +46,10 @@ NUMERIC_PACKAGES = ("mujoco", "torch", "torchrl", "tensordict", "numpy")  # what
 
 
 class RunRefused(ValueError):
-    """The run folder holds another run (or one in use): nothing of it was touched.
+    """The run folder holds another run (or one in use): none of its files was touched by dexrl.
 
-    In a sweep no error.txt is written for it, which would mark that other run failed.
+    In a sweep no error.txt is written for it, which would mark that other run failed
+    (Hydra itself rewrites the folder's .hydra/ and adds to its train.log before dexrl starts).
     """
 
 
@@ -158,9 +159,14 @@ class Experiment:
         if self.finished is not None:
             return  # nothing left to do: run() returns the saved summary
         self._lock = claim_run_folder(self.run_dir)
+        config_file = self.run_dir / "config.json"
+        if resume_from is None:  # a run in progress from here on (dexrl-report), until its setup fails
+            config_file.write_text(json.dumps(asdict(cfg), indent=1))
         try:
             self._build(resume_from)
         except BaseException:
+            if resume_from is None:
+                config_file.unlink(missing_ok=True)
             self._lock.close()
             raise
 

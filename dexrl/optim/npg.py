@@ -40,8 +40,8 @@ def conjugate_gradient(
     ``stop="relative"`` (default): stop before an iteration once r·r <= ``residual_tol`` · b·b,
     so c·b gives c·x for any scale c. ``stop="absolute"``: mjrl's ``cg_solve``, which tests
     r·r < ``residual_tol`` after each iteration, so at least one is made; for a small b
-    (b·b below the tolerance, e.g. DAPG's demo term alone once λ0 λ1^k has decayed) that
-    one iteration returns the Cauchy step (bᵀb / bᵀAb) b instead of the ten-iteration solve.
+    (b·b below the tolerance, e.g. DAPG's demo term alone once λ0 λ1^k has decayed) from
+    x0 = 0 that one iteration is the Cauchy step (bᵀb / bᵀAb) b instead of the ten-iteration solve.
     A is never formed: for a policy it would be n_params² entries.
     """
     if stop not in CG_STOPS:

@@ -178,9 +178,15 @@ def _read_config(path: Path) -> tuple[Optional[dict], str]:
     return None, "; ".join(problems) or f"no {' or '.join(CONFIG_FILES)}"
 
 
+def _run_files(path: Path) -> list[Path]:
+    """What a run writes in its folder, besides Hydra's own files."""
+    files = [path / "config.json", path / "summary.json", *path.glob("metrics/scalars/**/*.csv"),
+             *path.glob("checkpoints/*")]
+    return [f for f in files if f.is_file()]
+
+
 def _updated(path: Path) -> float:
-    files = [path / "summary.json", *path.glob("metrics/scalars/**/*.csv"), *path.glob("checkpoints/*")]
-    return max((f.stat().st_mtime for f in files if f.is_file()), default=path.stat().st_mtime)
+    return max((f.stat().st_mtime for f in _run_files(path)), default=path.stat().st_mtime)
 
 
 def read_run(path: Path) -> Union[Run, Skipped]:
@@ -201,8 +207,7 @@ def read_run(path: Path) -> Union[Run, Skipped]:
     if missing:
         return Skipped(path, why if config is None and summary is None else
                        f"neither summary.json nor the config gives {', '.join(missing)}")
-    started = [path / "config.json", *path.glob("checkpoints/*.pt"), *path.glob("metrics/scalars/**/*.csv")]
-    if summary is None and not any(f.is_file() for f in started):
+    if summary is None and not _run_files(path):
         return Skipped(path, "never started: no config.json, metrics or checkpoints (refused at start?)")
     scalars = path / "metrics" / "scalars"
     warnings = [] if config is not None else [f"config: {why}"]
