@@ -9,8 +9,9 @@ action divided by the actuator's half-range. The paper's "rad" does not say
 what the slides get; 0.1 m is the whole half-range of relocate's y slide.
 ``noise_units="action"`` adds it to the normalized action itself (in [-1, 1]
 units), as dexrl did before, so 0.1 is 0.1 rad only for an actuator whose
-half-range is 1 rad (the hand's are 0.26-1.0 rad, door's arm rotation 1.5). The actions recorded are the noisy ones sent to the env,
-unclipped. Only successful episodes are kept.
+half-range is 1 rad (the hand's are 0.26-1.0 rad, door's arm rotation 1.5).
+The actions recorded are the noisy ones sent to the env, unclipped. Only
+successful episodes are kept.
 """
 
 from __future__ import annotations

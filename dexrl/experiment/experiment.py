@@ -34,7 +34,7 @@ from ..algorithms import algorithm_checks, build_agent
 from ..collectors import EpisodeSampler, EpisodeStats, episode_stats
 from ..demos import HDF5_SUFFIXES, load_demos
 from ..demos.minari import is_dataset_id
-from ..envs import TASKS, check_task, make_env
+from ..envs import REWARDS, TASKS, check_task, make_env
 from ..evaluation import evaluate
 from .checkpoint import checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint
 from ..config import DemosConfig, ExperimentConfig, completed_algo, refuse_bad_values, saved_demos_name
@@ -74,7 +74,7 @@ def validate(cfg: ExperimentConfig) -> None:
     """Refuse bad values before any work starts, naming the key and what was expected."""
     check_task(cfg.task.name)
     checks = [
-        (cfg.reward.type in ("shaped", "sparse"), "reward.type", "shaped or sparse", cfg.reward.type),
+        (cfg.reward.type in REWARDS, "reward.type", " or ".join(REWARDS), cfg.reward.type),
         (cfg.seed >= 0, "seed", ">= 0", cfg.seed),
         (cfg.iterations >= 0, "iterations", ">= 0", cfg.iterations),
         (cfg.trajectories_per_iter >= 1, "trajectories_per_iter", ">= 1", cfg.trajectories_per_iter),
@@ -193,9 +193,9 @@ class Experiment:
         if resume_from is not None:
             wandb_id = self._restore(load_checkpoint(resume_from))
         self.log = RunLog(self.run_dir, cfg.wandb, asdict(cfg), wandb_id)
-        if resume_from is not None:
+        if resume_from is not None:  # a fresh run wrote its config.json when it claimed the folder
             self.log.truncate_after(self.iteration)
-        (self.run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
+            (self.run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
 
     def _check_same_run(self) -> None:
         """A resumed run must be the same run: only its length and display may change."""

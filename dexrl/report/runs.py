@@ -185,8 +185,8 @@ def _run_files(path: Path) -> list[Path]:
     return [f for f in files if f.is_file()]
 
 
-def _updated(path: Path) -> float:
-    return max((f.stat().st_mtime for f in _run_files(path)), default=path.stat().st_mtime)
+def _updated(path: Path, files: list[Path]) -> float:
+    return max((f.stat().st_mtime for f in files), default=path.stat().st_mtime)
 
 
 def read_run(path: Path) -> Union[Run, Skipped]:
@@ -207,7 +207,8 @@ def read_run(path: Path) -> Union[Run, Skipped]:
     if missing:
         return Skipped(path, why if config is None and summary is None else
                        f"neither summary.json nor the config gives {', '.join(missing)}")
-    if summary is None and not _run_files(path):
+    files = _run_files(path)
+    if summary is None and not files:
         return Skipped(path, "never started: no config.json, metrics or checkpoints (refused at start?)")
     scalars = path / "metrics" / "scalars"
     warnings = [] if config is not None else [f"config: {why}"]
@@ -221,7 +222,7 @@ def read_run(path: Path) -> Union[Run, Skipped]:
         warnings.append(f"env_steps.csv: {dropped} malformed line(s) ignored")
     demos = recorded_demos_name(config or {})
     return Run(path=path, **identity, demos=demos, config=config or {}, summary=summary, curves=curves,
-               env_steps=env_steps, updated=_updated(path), videos=sorted(path.rglob("*.mp4")), warnings=warnings)
+               env_steps=env_steps, updated=_updated(path, files), videos=sorted(path.rglob("*.mp4")), warnings=warnings)
 
 
 def flag_repeated_seeds(runs: list[Run]) -> None:
@@ -231,7 +232,9 @@ def flag_repeated_seeds(runs: list[Run]) -> None:
     for run in runs:
         by_seed.setdefault((*run.key, run.seed), []).append(run)
     for same in by_seed.values():
-        for run in same if len(same) > 1 else []:
+        if len(same) < 2:
+            continue
+        for run in same:
             others = ", ".join(str(r.path) for r in same if r is not run)
             run.warnings.append(f"seed {run.seed} of this method is also in {others}: Table I counts each as a seed")
 
