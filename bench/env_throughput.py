@@ -11,9 +11,11 @@ init, tanh on the output so actions lie in [-1, 1]):
                  the physics' speed-up from all cores over one
   (a') batch:    the same replay as a Python loop of ``Batch.step(nstep=5)`` on
                  dexrl's own Batch (its bound fields), no observation, reward or
-                 torch: what the per-step thread-pool dispatch costs
-  (b)  dexrl:    ``make_env(task, num_envs=N)`` driven by torchrl's ``Collector``,
-                 frames_per_batch = N * 200
+                 torch: what stepping closed loop, one call of 5 mj_steps per
+                 env step, costs MuJoCo itself (bench/sim_switching.py: why)
+  (b)  dexrl:    ``make_env(task, num_envs=N)`` sampled by dexrl's ``EpisodeSampler``
+                 (torchrl's ``Collector``, N * 200 frames per batch, the options
+                 dexrl trains with)
   (c)  gym loop: ``gymnasium.make("AdroitHandDoor-v1")``, one obs at a time, numpy policy
   (d)  GymEnv:   torchrl ``GymEnv("AdroitHandDoor-v1")`` and ``Collector``, frames_per_batch 200
   (e)  async:    gymnasium ``AsyncVectorEnv``, one worker process per core, each
@@ -316,6 +318,19 @@ def collector_chunk(env, policy, frames_per_batch: int):
     return chunk, collector.shutdown
 
 
+def sampler_chunk(env, policy):
+    """dexrl's own sampling: EpisodeSampler, a torchrl Collector with the options dexrl trains with."""
+    from dexrl.collectors import EpisodeSampler
+
+    sampler = EpisodeSampler(env, policy, episodes=env.num_envs)
+
+    def chunk() -> int:
+        sampler.sample()
+        return sampler.env_steps_per_call
+
+    return chunk, sampler.shutdown
+
+
 # -- (c) gymnasium loop, (e) AsyncVectorEnv -----------------------------------
 def gym_make(gym_id: str):
     import gymnasium_robotics
@@ -430,7 +445,8 @@ def table(rows: list[dict], limit: float) -> str:
 
 
 def ratios(rows: list[dict]) -> dict:
-    """(b) best / (a) best, (b) / (a) at the same N, (b) best / (e) best, (a) / (a1) at each nbatch.
+    """(b) best / (a) best, (b) / (a) at the same N, (b) best / (e) best, (a) / (a1) at each nbatch,
+    and where (a') ran: (a') / (a) and (b) / (a') at its N.
 
     Each as the ratio of medians and as the median of the per-round ratios
     (the configurations of one round ran minutes apart, so that one pairs them
@@ -458,6 +474,12 @@ def ratios(rows: list[dict]) -> dict:
         one = [r for r in pick("a1") if r["num_envs"] == a_n["num_envs"]]
         if one:
             out[f"a{a_n['num_envs']}/a1"] = pair(a_n, one[0], n=a_n["num_envs"])
+    for loop in pick("a'"):
+        n = loop["num_envs"]
+        for ident, key in (("a", f"a'{n}/a{n}"), ("b", f"b{n}/a'{n}")):
+            same = [r for r in pick(ident) if r["num_envs"] == n]
+            if same:
+                out[key] = pair(loop, same[0], n=n) if ident == "a" else pair(same[0], loop, n=n)
     if b and e:
         out["b_best/e_best"] = pair(b, e, b=b["num_envs"], e=e["num_envs"])
     return out
@@ -481,16 +503,22 @@ def ratio_text(rs: dict) -> str:
     for key, r in rs.items():
         if key.endswith("/a1"):
             lines.append(f"- (a) / (a1) at nbatch={r['n']}, the physics' speed-up from all cores over one: {fmt(r)}")
+        elif key.startswith("a'"):
+            lines.append(f"- (a') / (a) at N={r['n']}, MuJoCo stepping closed loop (5 mj_steps per call) "
+                         f"against one open-loop rollout: {fmt(r)}")
+        elif key.startswith("b") and "/a'" in key:
+            lines.append(f"- (b) / (a') at N={r['n']}, dexrl's env, policy and sampler against the bare loop: {fmt(r)}")
     return "\n".join(lines)
 
 
-def write_markdown(path: Path, section: str) -> None:
-    block = f"{BEGIN}\n{section}\n{END}"
+def write_markdown(path: Path, section: str, begin: str = BEGIN, end: str = END) -> None:
+    """Replace the section between the begin and end markers in path (or append it), keeping the rest."""
+    block = f"{begin}\n{section}\n{end}"
     if path.exists():
         text = path.read_text()
-        if BEGIN in text and END in text:
-            head, rest = text.split(BEGIN, 1)
-            tail = rest.split(END, 1)[1]
+        if begin in text and end in text:
+            head, rest = text.split(begin, 1)
+            tail = rest.split(end, 1)[1]
             path.write_text(head + block + tail)
             return
         path.write_text(text.rstrip("\n") + f"\n\n{block}\n")  # no markers yet: append, keep the rest
@@ -526,7 +554,7 @@ def profile_dexrl(task: str, num_envs: int, net: nn.Module, seconds: float, seed
 
     env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed)
     policy = td_policy(net)
-    chunk, close = collector_chunk(env, policy, num_envs * HORIZON)
+    chunk, close = sampler_chunk(env, policy)
     chunk()
     mj = _Timer(env.batch.step)
     env.batch.step = mj  # instance attribute: Batch.step for this env only
@@ -693,8 +721,8 @@ def main(argv=None) -> int:
     if "b" not in args.skip:
         for n in args.num_envs:
             env = make_env(args.task, num_envs=n, reward="shaped", seed=args.seed)
-            chunk, close = collector_chunk(env, td_policy(net), n * HORIZON)
-            add("b", f"dexrl make_env + Collector (frames_per_batch {n}x{HORIZON})", n, chunk, close)
+            chunk, close = sampler_chunk(env, td_policy(net))
+            add("b", f"dexrl make_env + EpisodeSampler (torchrl Collector, {n}x{HORIZON} frames)", n, chunk, close)
 
     if "c" not in args.skip:
         chunk, close = gym_loop_chunk(gym_id, np_policy, args.seed)
