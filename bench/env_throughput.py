@@ -453,6 +453,7 @@ def ratios(rows: list[dict]) -> dict:
     under the same machine speed).
     """
     pick = lambda ident: [r for r in rows if r["id"] == ident]  # noqa: E731
+    at = lambda ident, n: next((r for r in pick(ident) if r["num_envs"] == n), None)  # noqa: E731
     best = lambda rs: max(rs, key=lambda r: r["median"]) if rs else None  # noqa: E731
 
     def pair(x, y, **meta):
@@ -464,22 +465,20 @@ def ratios(rows: list[dict]) -> dict:
     out = {}
     if a and b:
         out["b_best/a_best"] = pair(b, a, b=b["num_envs"], a=a["num_envs"])
-        same = [r for r in pick("a") if r["num_envs"] == b["num_envs"]]
-        if same:
-            out["b_best/a_same_n"] = pair(b, same[0], n=b["num_envs"])
-        b64, a64 = [r for r in pick("b") if r["num_envs"] == 64], [r for r in pick("a") if r["num_envs"] == 64]
-        if b64 and a64 and b["num_envs"] != 64:
-            out["b64/a64"] = pair(b64[0], a64[0], n=64)
+        if at("a", b["num_envs"]):
+            out["b_best/a_same_n"] = pair(b, at("a", b["num_envs"]), n=b["num_envs"])
+        if at("b", 64) and at("a", 64) and b["num_envs"] != 64:
+            out["b64/a64"] = pair(at("b", 64), at("a", 64), n=64)
     for a_n in pick("a"):
-        one = [r for r in pick("a1") if r["num_envs"] == a_n["num_envs"]]
-        if one:
-            out[f"a{a_n['num_envs']}/a1"] = pair(a_n, one[0], n=a_n["num_envs"])
+        n = a_n["num_envs"]
+        if at("a1", n):
+            out[f"a{n}/a1"] = pair(a_n, at("a1", n), n=n)
     for loop in pick("a'"):
         n = loop["num_envs"]
-        for ident, key in (("a", f"a'{n}/a{n}"), ("b", f"b{n}/a'{n}")):
-            same = [r for r in pick(ident) if r["num_envs"] == n]
-            if same:
-                out[key] = pair(loop, same[0], n=n) if ident == "a" else pair(same[0], loop, n=n)
+        if at("a", n):
+            out[f"a'{n}/a{n}"] = pair(loop, at("a", n), n=n)
+        if at("b", n):
+            out[f"b{n}/a'{n}"] = pair(at("b", n), loop, n=n)
     if b and e:
         out["b_best/e_best"] = pair(b, e, b=b["num_envs"], e=e["num_envs"])
     return out
