@@ -72,6 +72,7 @@ class ReplayConfig:
     task: TaskConfig = field(default_factory=TaskConfig)
     path: str = "???"  # a hand_dapg pickle, a dexrl/Minari HDF5 file, or a Minari dataset id (D4RL/door/human-v2)
     skip: int = 0  # leading steps left out of both returns (recordings start before init_state_dict)
+    threads: int = 0  # MuJoCo threads, 0: all cores
 
 
 @dataclass
@@ -86,6 +87,7 @@ class GenerateConfig:
     seed: int = 0
     out: str = ""  # the HDF5 file to write; "": <run folder>/<task>-expert-v0.hdf5
     max_attempts: int = 0  # episodes rolled out at most; 0: 20 * episodes
+    threads: int = 0  # MuJoCo threads, 0: all cores
     torch_threads: int = 1
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import types
@@ -27,7 +28,7 @@ from dexrl.demos import (
     load_minari_demos,
     save_demos,
 )
-from dexrl.demos.generate import GenerationFailed, generate, generate_demos
+from dexrl.demos.generate import GenerationFailed, generate
 from dexrl.demos.replay import replay_demos
 from dexrl.envs import TASKS, make_env
 from dexrl.envs.model import load_model
@@ -312,6 +313,7 @@ def test_generate_hammer_expert_demos_replay_exactly(tmp_path):
     assert len(set(boards)) == 3 and ((0.1 <= boards) & (boards <= 0.25)).all()  # fresh reset draws
     replay = replay_demos("hammer", demos)
     assert np.abs(replay.ratios - 1).max() <= 1e-6
+    assert np.array_equal(replay_demos("hammer", demos, threads=1).replayed, replay.replayed)  # on any threads
     # all successful: re-run from the recorded states in a fresh env, read success at the end
     env = make_env("hammer", num_envs=3, seed=123)
     env.reset()
@@ -327,8 +329,8 @@ def test_generate_hammer_expert_demos_replay_exactly(tmp_path):
         assert_same(a, b)
     with pytest.raises(ValueError, match=r"hammer\.hdf5 has observations of size 46 .* task door expects 39"):
         load_demos(path, "door")
-    assert np.array_equal(generate_demos("hammer", net, episodes=3, noise=0.1, seed=0)[2]["actions"],
-                          demos[2]["actions"])  # a seed fixes the demos
+    again = generate("hammer", net, episodes=3, noise=0.1, seed=0, threads=1)
+    assert np.array_equal(again.demos[2]["actions"], demos[2]["actions"])  # a seed fixes the demos, on any threads
 
 
 def test_policy_that_never_succeeds_is_refused():
@@ -367,6 +369,10 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
     out = tmp_path / "mine" / "h.hdf5"
     config = GenerateConfig(task=TaskConfig("hammer"), policy=str(expert("hammer")), episodes=1, seed=2, out=str(out))
     assert run_generate(config, tmp_path / "unused")[0] == out and len(load_demos(out, "hammer")) == 1
+    for key, value, expected in (("threads", -1, ">= 0 (0: all cores)"), ("torch_threads", 0, ">= 1")):
+        bad = GenerateConfig(task=TaskConfig("hammer"), policy="/nowhere.pt", **{key: value})
+        with pytest.raises(ValueError, match=re.escape(f"{key} must be {expected}, got {value}")):
+            run_generate(bad, tmp_path / "unused")  # refused before the policy file is looked for
     with pytest.raises(ValueError, match="policy .* takes observations of size 46, the task gives 39"):
         run_generate(GenerateConfig(task=TaskConfig("door"), policy=str(expert("hammer")), out=str(tmp_path / "x.hdf5")),
                      tmp_path)

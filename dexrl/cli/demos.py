@@ -1,18 +1,21 @@
 """dexrl-demos COMMAND key=value...: work with demonstration files.
 
-  dexrl-demos replay task=door path=SOURCE   replay each demo's actions from its
-      recorded initial state; print recorded return, replayed return and their
-      ratio per demo, then the median ratio as the last line. SOURCE: a
+  dexrl-demos replay task=door path=SOURCE [skip=0] [threads=0]
+      replay each demo's actions from its recorded initial state; print recorded
+      return, replayed return and their ratio per demo, then the median ratio as
+      the last line (skip: leading steps left out of both returns). SOURCE: a
       hand_dapg pickle, a dexrl or Minari HDF5 file, or a Minari dataset id
       (D4RL/door/human-v2, looked up in $DEXRL_DATA_DIR, $MINARI_DATASETS_PATH,
       ~/.minari/datasets).
   dexrl-demos generate task=hammer policy=PATH episodes=25 noise=0.1 seed=0 [noise_units=action] [out=FILE]
+      [threads=0]
       record successful episodes of the policy's mean action plus uniform action
       noise U[-noise, noise] (in each actuator's units, rad or m, as the paper; or
       noise_units=action: in the normalized action's) in dexrl's HDF5 demo file,
       Minari's layout (default: in the run folder outputs/demos/generate/...,
       <task>-expert-v0.hdf5); print the kept episodes' mean return and success,
       then path=FILE as the last line.
+  threads: MuJoCo threads (0: all cores).
 """
 
 import sys
@@ -23,7 +26,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from ..config import GenerateConfig, ReplayConfig
+from ..config import GenerateConfig, ReplayConfig, refuse_bad_values
 from ..demos import check_replayable, load_demos, save_demos
 from ..demos.generate import GenerateResult, GenerationFailed, generate
 from ..demos.replay import replay_demos
@@ -33,11 +36,11 @@ from ._hydra import CONF_DIR, friendly_errors, register_configs
 @friendly_errors("dexrl-demos replay")
 def _replay(cfg) -> None:
     config: ReplayConfig = OmegaConf.to_object(cfg)
-    if config.skip < 0:
-        raise ValueError(f"skip must be >= 0 (leading steps left out of both returns), got {config.skip}")
+    refuse_bad_values([(config.skip >= 0, "skip", ">= 0 (leading steps left out of both returns)", config.skip),
+                       (config.threads >= 0, "threads", ">= 0 (0: all cores)", config.threads)])
     demos = load_demos(config.path, config.task.name)
     check_replayable(demos, config.path)
-    result = replay_demos(config.task.name, demos, skip=config.skip)
+    result = replay_demos(config.task.name, demos, skip=config.skip, threads=config.threads)
     print(f"{'demo':>4} {'recorded':>10} {'replayed':>10} {'ratio':>7} {'goal_steps':>10} {'success':>7}")
     for i, (rec, rep, ratio) in enumerate(zip(result.recorded, result.replayed, result.ratios)):
         print(f"{i:>4} {rec:>10.1f} {rep:>10.1f} {ratio:>7.4f} {result.goal_steps[i]:>10} {result.success[i]!s:>7}")
@@ -46,11 +49,14 @@ def _replay(cfg) -> None:
 
 def run_generate(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateResult]:
     """Generate the demos and write them (to config.out, or run_dir/<task>-expert-v0.hdf5)."""
+    refuse_bad_values([(config.threads >= 0, "threads", ">= 0 (0: all cores)", config.threads),
+                       (config.torch_threads >= 1, "torch_threads", ">= 1", config.torch_threads)])
     torch.set_num_threads(config.torch_threads)
     out = Path(config.out) if config.out else run_dir / f"{config.task.name}-expert-v0.hdf5"
     try:
         result = generate(config.task.name, config.policy, config.episodes, config.noise, config.seed,
-                          max_attempts=config.max_attempts or None, noise_units=config.noise_units)
+                          max_attempts=config.max_attempts or None, noise_units=config.noise_units,
+                          threads=config.threads)
     except GenerationFailed as e:  # a user error: the wrong policy, or too much noise
         raise ValueError(str(e)) from None
     metadata = {"source": "dexrl-demos generate", "policy": str(config.policy), "noise": config.noise,

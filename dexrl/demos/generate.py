@@ -25,7 +25,7 @@ import torch
 from ..envs import TASKS, check_task, make_env
 from ..policies import GaussianMLP, load_policy
 
-__all__ = ["NOISE_UNITS", "GenerateResult", "GenerationFailed", "generate", "generate_demos", "initial_states"]
+__all__ = ["NOISE_UNITS", "GenerateResult", "GenerationFailed", "generate", "initial_states"]
 
 NOISE_UNITS = ("actuator", "action")  # generate()'s noise_units values
 
@@ -57,18 +57,19 @@ def initial_states(env) -> list[dict]:
 
 def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed: int = 0,
              max_attempts: int | None = None, num_envs: int | None = None,
-             noise_units: str = "actuator") -> GenerateResult:
+             noise_units: str = "actuator", threads: int = 0) -> GenerateResult:
     """`episodes` successful episodes of the policy's mean action plus U[-noise, noise] action noise
     (in the actuators' units or the normalized action's: ``noise_units``, module docstring).
 
     policy_net: a GaussianMLP, or a policy file load_policy reads (dexrl or mjrl).
     Episodes run from fresh seeded resets to the horizon or the task's
     termination (pen dropped), num_envs at a time (default min(2 * episodes,
-    64)), until enough succeed. If max_attempts episodes (default 20 *
-    episodes) give fewer than `episodes` successes, GenerationFailed (a
-    RuntimeError) is raised. Each demo holds observations (T, obs), actions
-    (T, act) as sent, rewards (T,) shaped, terminations and truncations (T,),
-    final_observation (obs,) and init_state_dict (the state at reset).
+    64)) on `threads` MuJoCo threads (0: all cores), until enough succeed. If
+    max_attempts episodes (default 20 * episodes) give fewer than `episodes`
+    successes, GenerationFailed (a RuntimeError) is raised. Each demo holds
+    observations (T, obs), actions (T, act) as sent, rewards (T,) shaped,
+    terminations and truncations (T,), final_observation (obs,) and
+    init_state_dict (the state at reset).
     """
     task_cls = TASKS[check_task(task)]
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
@@ -85,7 +86,7 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
                          f"{policy_net.act_dim}; task {task} has {task_cls.obs_dim} and {task_cls.act_dim}")
     num_envs = int(num_envs or min(2 * episodes, 64))
     max_attempts = int(max_attempts or 20 * episodes)
-    env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed)
+    env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed, threads=threads)
     noise_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])  # apart from the env's generators
     horizon, n = env.horizon, num_envs
     per_unit = 1.0 / env._act_rng if noise_units == "actuator" else np.ones(task_cls.act_dim)  # -> normalized
@@ -138,8 +139,3 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
             })
     return GenerateResult(demos, attempted)
 
-
-def generate_demos(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed: int = 0,
-                   max_attempts: int | None = None, noise_units: str = "actuator") -> list[dict]:
-    """The demos of :func:`generate` (see there)."""
-    return generate(task, policy_net, episodes, noise, seed, max_attempts, noise_units=noise_units).demos

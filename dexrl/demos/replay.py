@@ -29,9 +29,10 @@ class ReplayResult:
         return float(np.median(self.ratios))
 
 
-def replay_demos(task: str, demos: list[dict], skip: int = 0) -> ReplayResult:
-    """All demos at once, one simulation each; returns summed from step `skip` on."""
-    env = make_env(task, num_envs=len(demos), reward="shaped", seed=0)
+def replay_demos(task: str, demos: list[dict], skip: int = 0, threads: int = 0) -> ReplayResult:
+    """All demos at once, one simulation each (on `threads` MuJoCo threads, 0: all cores); returns summed
+    from step `skip` on."""
+    env = make_env(task, num_envs=len(demos), reward="shaped", seed=0, threads=threads)
     env.reset()
     lengths = np.array([len(d["actions"]) for d in demos])
     states = [d["init_state_dict"] for d in demos]
