@@ -76,7 +76,7 @@ def main() -> None:
             start = time.perf_counter()
             batch = ex.sampler.sample()
             sampled = time.perf_counter()
-            ex.update(batch)
+            ex._learning(ex.agent.update, batch)  # as Experiment.run: the update on all the run's cores
             total = time.perf_counter() - start
             actions = batch["action"].transpose(0, 1).double().numpy()
             sim = pure_simulation_seconds(ex.env, actions)
