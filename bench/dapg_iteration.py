@@ -11,7 +11,7 @@ Collector drew when the last step ended the episodes, not the episodes' own:
 the same kind of episode, for timing, not a replay.
 The ratio (1)/(2) is the overhead of everything dexrl adds; the target is 1.3.
 
-    python bench/dapg_iteration.py --iterations 5 [--demos PATH] [--threads 0]
+    python bench/dapg_iteration.py --iterations 5 [--demos PATH] [--threads 0] [--trajectories 200]
 """
 
 import argparse
@@ -57,15 +57,17 @@ def time_calls(obj, name: str) -> list[float]:
     return seconds
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--iterations", type=int, default=5)
     parser.add_argument("--demos", default=str(Path(__file__).resolve().parents[2] / "shared/demos/hand_dapg/door-v0_demos.pickle"))
     parser.add_argument("--threads", type=int, default=0, help="MuJoCo threads (0: all cores)")
-    args = parser.parse_args()
+    parser.add_argument("--trajectories", type=int, default=200, help="episodes per iteration (the paper: 200)")
+    args = parser.parse_args(argv)
     with TemporaryDirectory() as run_dir:
         cfg = ExperimentConfig(demos=DemosConfig(path=args.demos), iterations=args.iterations, threads=args.threads,
-                               wandb=False, progress=False, eval=EvalSettings(every=0, episodes=1))
+                               trajectories_per_iter=args.trajectories, wandb=False, progress=False,
+                               eval=EvalSettings(every=0, episodes=1))
         ex = Experiment(cfg, Path(run_dir))
         ex.agent.pretrain()
         parts = {"GAE": (ex.agent, "gae"), "NPG step": (ex.agent.optimizer, "step"),
