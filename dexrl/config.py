@@ -229,6 +229,14 @@ def recorded_demos_name(config: dict) -> str:
         return demos  # an algo section of no known family: trust what was recorded
 
 
+def thread_checks(cfg) -> list[tuple]:
+    """refuse_bad_values' checks of a config's MuJoCo threads and, where it has them, torch threads."""
+    checks = [(cfg.threads >= 0, "threads", ">= 0 (0: all cores)", cfg.threads)]
+    if hasattr(cfg, "torch_threads"):
+        checks.append((cfg.torch_threads >= 1, "torch_threads", ">= 1", cfg.torch_threads))
+    return checks
+
+
 def refuse_bad_values(checks: list[tuple]) -> None:
     """Raise for the first (ok, key, expected, got) that is not ok, naming the key and what was expected."""
     for ok, key, expected, got in checks:

@@ -26,7 +26,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from ..config import GenerateConfig, ReplayConfig, refuse_bad_values
+from ..config import GenerateConfig, ReplayConfig, refuse_bad_values, thread_checks
 from ..demos import check_replayable, load_demos, save_demos
 from ..demos.generate import GenerateResult, GenerationFailed, generate
 from ..demos.replay import replay_demos
@@ -37,7 +37,7 @@ from ._hydra import CONF_DIR, friendly_errors, register_configs
 def _replay(cfg) -> None:
     config: ReplayConfig = OmegaConf.to_object(cfg)
     refuse_bad_values([(config.skip >= 0, "skip", ">= 0 (leading steps left out of both returns)", config.skip),
-                       (config.threads >= 0, "threads", ">= 0 (0: all cores)", config.threads)])
+                       *thread_checks(config)])
     demos = load_demos(config.path, config.task.name)
     check_replayable(demos, config.path)
     result = replay_demos(config.task.name, demos, skip=config.skip, threads=config.threads)
@@ -49,8 +49,7 @@ def _replay(cfg) -> None:
 
 def run_generate(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateResult]:
     """Generate the demos and write them (to config.out, or run_dir/<task>-expert-v0.hdf5)."""
-    refuse_bad_values([(config.threads >= 0, "threads", ">= 0 (0: all cores)", config.threads),
-                       (config.torch_threads >= 1, "torch_threads", ">= 1", config.torch_threads)])
+    refuse_bad_values(thread_checks(config))
     torch.set_num_threads(config.torch_threads)
     out = Path(config.out) if config.out else run_dir / f"{config.task.name}-expert-v0.hdf5"
     try:

@@ -20,7 +20,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from ..config import EvalConfig, refuse_bad_values
+from ..config import EvalConfig, refuse_bad_values, thread_checks
 from ..envs import REWARDS, TASKS, check_task, make_env
 from ..evaluation import evaluate
 from ..policies import load_policy, policy_actor
@@ -38,8 +38,7 @@ def check_eval(cfg: EvalConfig) -> None:
         (cfg.reward.type in REWARDS, "reward.type", " or ".join(REWARDS), cfg.reward.type),
         (cfg.episodes >= 1, "episodes", ">= 1", cfg.episodes),
         (not cfg.video or cfg.render.episodes >= 1, "render.episodes", ">= 1", cfg.render.episodes),
-        (cfg.threads >= 0, "threads", ">= 0 (0: all cores)", cfg.threads),
-        (cfg.torch_threads >= 1, "torch_threads", ">= 1", cfg.torch_threads),
+        *thread_checks(cfg),
     ]
     refuse_bad_values(checks)
     if cfg.grid.mass or cfg.grid.size:  # a grid axis not given is the task's one fixed scale

@@ -37,7 +37,8 @@ from ..demos.minari import is_dataset_id
 from ..envs import REWARDS, TASKS, check_task, make_env
 from ..evaluation import evaluate
 from .checkpoint import checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint
-from ..config import DemosConfig, ExperimentConfig, completed_algo, refuse_bad_values, saved_demos_name
+from ..config import (DemosConfig, ExperimentConfig, completed_algo, refuse_bad_values, saved_demos_name,
+                      thread_checks)
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
@@ -82,8 +83,7 @@ def validate(cfg: ExperimentConfig) -> None:
         (cfg.eval.every >= 0, "eval.every", ">= 0", cfg.eval.every),
         (cfg.eval.episodes >= 1, "eval.episodes", ">= 1", cfg.eval.episodes),
         (cfg.checkpoint_every >= 1, "checkpoint_every", ">= 1", cfg.checkpoint_every),
-        (cfg.threads >= 0, "threads", ">= 0 (0: all cores)", cfg.threads),
-        (cfg.torch_threads >= 1, "torch_threads", ">= 1", cfg.torch_threads),
+        *thread_checks(cfg),
         (cfg.demos.source in ("file", "none"), "demos.source", "file or none", cfg.demos.source),
     ]
     checks += algorithm_checks(cfg.algo)  # each algorithm family checks its own values
