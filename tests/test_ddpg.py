@@ -2,6 +2,7 @@
 
 import copy
 import json
+import logging
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,7 @@ from torchrl.modules import Actor, ValueOperator
 
 from dexrl.baselines import DDPGfDLoss, ReplayMemory, episode_transitions
 from dexrl.baselines.critic import QCritic
+from dexrl.baselines.replay import TorchPrioritizedSampler
 from dexrl.baselines.segment_tree import MinTree, SumTree
 from dexrl.cli._hydra import CONF_DIR, register_configs
 from dexrl.cli.eval import run_eval
@@ -201,6 +203,28 @@ def test_priorities_come_from_td_errors_and_demos_keep_their_bonus():
     weights = [(expected[i] / expected[4]) ** -beta for i in sample["index"].tolist()]
     assert sample["priority_weight"].tolist() == pytest.approx(weights, rel=1e-6)
     assert sample["is_demo"].tolist() == [i < 2 for i in sample["index"].tolist()]
+
+
+def test_prioritized_memory_does_not_warn_of_torchrl_trees_it_does_not_use():
+    """torchrl warns at every PrioritizedSampler when its compiled trees fail to load, as they do here."""
+    from torchrl._extension import EXTENSION_WARNING
+    from torchrl.data import PrioritizedSampler
+    from torchrl.data.replay_buffers.samplers import prioritized
+
+    messages = []
+    handler = logging.Handler()
+    handler.emit = lambda record: messages.append(record.getMessage())
+    torchrl_log = logging.getLogger("torchrl")
+    torchrl_log.addHandler(handler)
+    try:
+        ReplayMemory(capacity=4, batch_size=2, demos=transitions([100, 101], True), prioritized=True)
+        ours = list(messages)
+        if prioritized.SumSegmentTreeFp32 is None:  # torchrl does warn here, on the same trees unfiltered
+            type("Unfiltered", (PrioritizedSampler,), {"_init": TorchPrioritizedSampler._init})(4, 0.5, 1.0)
+            assert messages[len(ours):] == [EXTENSION_WARNING]
+    finally:
+        torchrl_log.removeHandler(handler)
+    assert EXTENSION_WARNING not in ours
 
 
 def test_memory_state_round_trips_exactly():

@@ -12,10 +12,12 @@ generator) goes into state_dict as plain tensors, so checkpoints load with
 weights_only and a resumed run samples exactly what an uninterrupted one would.
 """
 
+import logging
 from typing import Optional
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torchrl._extension import EXTENSION_WARNING
 from torchrl.data import LazyTensorStorage, PrioritizedSampler, RandomSampler, TensorDictReplayBuffer
 from torchrl.data.replay_buffers.writers import TensorDictRoundRobinWriter
 
@@ -24,8 +26,24 @@ from .segment_tree import MinTree, SumTree
 __all__ = ["ReplayMemory", "DemoKeepingWriter", "TorchPrioritizedSampler"]
 
 
+class _WithoutExtensionWarning(logging.Filter):
+    """Drops torchrl's warning that its compiled trees did not load (prioritized replay "may not work")."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.getMessage() != EXTENSION_WARNING
+
+
 class TorchPrioritizedSampler(PrioritizedSampler):
     """torchrl's PrioritizedSampler on torch segment trees; its state as plain tensors."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        # torchrl warns when its compiled trees are missing; this sampler never uses them
+        torchrl_log, quiet = logging.getLogger("torchrl"), _WithoutExtensionWarning()
+        torchrl_log.addFilter(quiet)
+        try:
+            super().__init__(*args, **kwargs)
+        finally:
+            torchrl_log.removeFilter(quiet)
 
     def _init(self) -> None:
         self._sum_tree, self._min_tree = SumTree(self._max_capacity), MinTree(self._max_capacity)
