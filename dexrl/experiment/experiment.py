@@ -35,10 +35,10 @@ from ..collectors import EpisodeSampler, EpisodeStats, episode_stats
 from ..demos import HDF5_SUFFIXES, load_demos
 from ..demos.minari import is_dataset_id
 from ..envs import REWARDS, TASKS, check_task, make_env
-from ..evaluation import evaluate
-from .checkpoint import checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, refuse_bad_values, saved_demos_name,
                       thread_checks)
+from ..evaluation import evaluate
+from .checkpoint import checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
