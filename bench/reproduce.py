@@ -12,6 +12,13 @@ overall, and gradient steps per second for the off-policy methods.
     python bench/reproduce.py door-dapg-shaped                 # seeds 0 1 2, 50 iterations
     python bench/reproduce.py door-ddpg --out outputs/bench/ddpg_door -- algo.update_to_data=0.01 threads=1
     python bench/reproduce.py door-dapg-sparse --seeds 0 --iterations 2 -- trajectories_per_iter=4 num_envs=4
+    python bench/reproduce.py hammer-dapg-sparse              # makes the expert demos first, if missing
+
+Hammer, pen and relocate have no human demonstrations on this machine: their
+experiments first make 25 from the released expert policy (--experts) with
+`dexrl-demos generate`'s defaults, the paper's noise in actuator units, into
+<--out>/demos/<task>-expert-v0.hdf5, unless that file exists, and train on
+them.
 
 Arguments after -- are passed to every run as Hydra overrides. `dexrl-report
 --out DIR <the --out folder>` draws the curves and Table I from the same folders.
@@ -19,6 +26,7 @@ Arguments after -- are passed to every run as Hydra overrides. `dexrl-report
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -28,8 +36,9 @@ from dexrl.config import run_name
 from dexrl.report.scalars import read_scalars
 
 REPO = Path(__file__).resolve().parents[1]
+EXPERTS = Path(os.environ.get("DEXRL_SHARED", REPO.parent / "shared")) / "demos" / "hand_dapg" / "policies"
 
-# experiment -> (task, [(algo, reward, demos)], iterations); demos: a conf/demos option
+# experiment -> (task, [(algo, reward, demos)], iterations[, overrides]); demos: a conf/demos option
 EXPERIMENTS = {
     # the main job: the released code's DAPG with a narrower clone and a larger step, shaped reward; paper: N = 42
     "door-dapg-shaped": ("door", [("dapg_tuned", "shaped", "human")], 50),
@@ -44,6 +53,12 @@ EXPERIMENTS = {
     "door-ddpg": ("door", [("ddpg", "shaped", "none"), ("ddpgfd", "sparse", "human")], 50),
     # NPG from scratch, shaped reward; paper: N = 146
     "door-npg": ("door", [("npg", "shaped", "none")], 200),
+    # the paper's DAPG with the sparse reward on expert-made demos; paper (its human demos): N = 55, 30, 52
+    "hammer-dapg-sparse": ("hammer", [("dapg", "sparse", "expert")], 60),
+    "pen-dapg-sparse": ("pen", [("dapg", "sparse", "expert")], 80),
+    # relocate's 5-epoch clone never succeeds on its own episodes, so the sparse reward gives RL no signal:
+    # 30 epochs of BC (docs/results.md)
+    "relocate-dapg-sparse": ("relocate", [("dapg", "sparse", "expert")], 60, ["algo.bc_epochs=30"]),
 }
 
 
@@ -51,13 +66,29 @@ def run_dir(out: Path, task: str, algo: str, reward: str, demos: str, seed: int)
     return out / run_name(task, algo, reward, demos) / f"seed{seed}"
 
 
+def run(command: list[str]) -> None:
+    print(" ".join(command[1:]), flush=True)
+    subprocess.run([sys.executable, *command], cwd=REPO, check=True)
+
+
+def expert_demos(task: str, out: Path, experts: Path, episodes: int) -> Path:
+    """<out>/demos/<task>-expert-v0.hdf5, made from the released expert first if it is not there."""
+    path = out / "demos" / f"{task}-expert-v0.hdf5"
+    if not path.is_file():
+        policy = experts / f"{task}-v0.pickle"
+        if not policy.is_file():
+            sys.exit(f"reproduce: error: the released {task} expert {policy} is missing, so its demos "
+                     f"cannot be made: set DEXRL_SHARED or --experts, or put demos at {path}")
+        run(["-m", "dexrl.cli.demos", "generate", f"task={task}", f"policy={policy}", f"episodes={episodes}",
+             "noise=0.1", "max_attempts=500", f"out={path}"])
+    return path
+
+
 def train(task: str, algo: str, reward: str, demos: str, seed: int, iterations: int, out: Path,
           extra: list[str]) -> None:
-    command = [sys.executable, "-m", "dexrl.cli.train", f"task={task}", f"algo={algo}", f"reward={reward}",
-               f"demos={demos}", f"seed={seed}", f"iterations={iterations}", "resume=true",
-               f"hydra.run.dir={run_dir(out, task, algo, reward, demos, seed)}", *extra]
-    print(" ".join(command[1:]), flush=True)
-    subprocess.run(command, cwd=REPO, check=True)
+    run(["-m", "dexrl.cli.train", f"task={task}", f"algo={algo}", f"reward={reward}", f"demos={demos}",
+         f"seed={seed}", f"iterations={iterations}", "resume=true",
+         f"hydra.run.dir={run_dir(out, task, algo, reward, demos, seed)}", *extra])
 
 
 def mean_scalar(run: Path, name: str) -> float:
@@ -76,21 +107,27 @@ def table_line(run: Path, algo: str, reward: str, demos: str, seed: int) -> str:
             f"| {'–' if grad != grad else f'{grad:.0f}'} |")
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("experiment", choices=sorted(EXPERIMENTS))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--iterations", type=int, help="RL iterations per run (default: the experiment's)")
     parser.add_argument("--out", type=Path, default=REPO / "outputs" / "runs")
-    argv = sys.argv[1:]
+    parser.add_argument("--experts", type=Path, default=EXPERTS, help="the released mjrl policies (expert demos)")
+    parser.add_argument("--demo-episodes", type=int, default=25, help="expert demos to make")
+    argv = sys.argv[1:] if argv is None else argv
     cut = argv.index("--") if "--" in argv else len(argv)
     args = parser.parse_args(argv[:cut])
     args.overrides = argv[cut + 1:]  # Hydra overrides for every run
-    task, runs, iterations = EXPERIMENTS[args.experiment]
+    task, runs, iterations, *overrides = EXPERIMENTS[args.experiment]
     iterations = args.iterations or iterations
+    overrides = [*(overrides[0] if overrides else []), *args.overrides]  # the command line's last: they win
+    if any(demos == "expert" for _, _, demos in runs):
+        path = expert_demos(task, args.out.resolve(), args.experts.resolve(), args.demo_episodes)
+        overrides.insert(0, f"demos.path={path}")
     for seed in args.seeds:
         for algo, reward, demos in runs:
-            train(task, algo, reward, demos, seed, iterations, args.out, args.overrides)
+            train(task, algo, reward, demos, seed, iterations, args.out, overrides)
     print(f"\n{args.experiment}: {task}, {iterations} iterations")
     print("| algo | reward | demos | seed | N to 90 % | N (mean policy) | final success | env steps | wall time (s) "
           "| env steps/s sampling | env steps/s overall | gradient steps/s |")

@@ -1,10 +1,13 @@
 """The benchmark scripts still run against the code they measure (a tiny budget; their numbers are in docs/)."""
 
+import json
 import sys
 from pathlib import Path
 
 import pytest
 from shared_data import DOOR_DEMOS, needs_shared
+
+from dexrl.demos import load_demos
 
 BENCH = Path(__file__).resolve().parents[1] / "bench"
 
@@ -22,3 +25,30 @@ def test_dapg_iteration_times_an_iteration_and_its_pure_simulation(monkeypatch, 
     assert whole == pytest.approx(sampling + update, abs=0.011) and pure > 0
     # one iteration: the median ratio is whole / pure, up to the table's rounding to 0.01 s
     assert (whole - 0.005) / (pure + 0.005) <= ratio <= (whole + 0.005) / max(pure - 0.005, 1e-9)
+
+
+@needs_shared
+def test_reproduce_makes_the_expert_demos_then_trains_on_them(monkeypatch, capsys, tmp_path):
+    monkeypatch.syspath_prepend(str(BENCH))
+    import reproduce
+
+    tiny = ["trajectories_per_iter=2", "num_envs=2", "eval.episodes=2", "threads=1", "progress=false"]
+    reproduce.main(["hammer-dapg-sparse", "--seeds", "0", "--iterations", "1", "--out", str(tmp_path),
+                    "--demo-episodes", "2", "--", *tiny])
+    demos = tmp_path / "demos" / "hammer-expert-v0.hdf5"
+    run = tmp_path / "hammer-dapg-sparse-expertdemos" / "seed0"
+    config = json.loads((run / "config.json").read_text())
+    assert config["demos"]["path"] == str(demos) and config["iterations"] == 1
+    assert json.loads((run / "summary.json").read_text())["iterations"] == 1
+    out = capsys.readouterr().out
+    assert f"out={demos}" in out and out.strip().splitlines()[-1].startswith("| dapg | sparse | expert | 0 |")
+    assert len(load_demos(demos, "hammer")) == 2
+
+
+def test_reproduce_refuses_a_missing_expert_before_any_run(monkeypatch, tmp_path):
+    monkeypatch.syspath_prepend(str(BENCH))
+    import reproduce
+
+    with pytest.raises(SystemExit, match=r"the released pen expert .*nowhere/pen-v0.pickle is missing"):
+        reproduce.main(["pen-dapg-sparse", "--out", str(tmp_path), "--experts", str(tmp_path / "nowhere")])
+    assert not any(tmp_path.iterdir())
