@@ -2,13 +2,14 @@
 
 import gymnasium as gym
 import gymnasium_robotics
+import mujoco
 import numpy as np
 import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
 
 from dexrl.envs import TASKS, make_env
-from dexrl.envs.rotations import quat2euler
+from dexrl.envs.rotations import quat2euler, quat2mat
 
 gym.register_envs(gymnasium_robotics)
 V1 = {"door": "AdroitHandDoor-v1", "hammer": "AdroitHandHammer-v1", "pen": "AdroitHandPen-v1",
@@ -51,8 +52,7 @@ def test_matches_gymnasium_v1_from_the_same_state(task):
     state = g.get_env_state()
     env = make_env(task, num_envs=1, seed=0)
     env.reset()
-    fields = {k: v for k, v in state.items() if k in env.task.state_fields}
-    td = env.reset_to_state(state["qpos"], state["qvel"], **fields)
+    td = env.reset_to_state(**state)  # v1's whole state, the keys it does not read back included
     np.testing.assert_allclose(td["observation"][0].numpy(), obs, atol=1e-6, rtol=1e-6)
     names = g._model_names
     for a in random_actions(env, 60, seed=1)[:, 0].double().numpy():
@@ -228,6 +228,64 @@ def test_a_resized_ball_starts_resting_on_the_table_and_a_resized_hammer_keeps_i
     np.testing.assert_allclose(hammer._fields["body_ipos"][:, body], 1.5 * hammer.batch.model.body_ipos[[body, body]])
 
 
+def test_a_resized_hammer_starts_above_the_table_as_at_its_size():
+    """Its placement scales about the table: a larger hammer does not start inside it."""
+    for scale in (0.7, 1.5):
+        env = make_env("hammer", num_envs=1, seed=0, size_scale=scale, threads=1)
+        env.reset()
+        model, data = env.sim_model_data(0)
+        body = model.body(env.task.object_body).id
+        assert data.xpos[body, 2] == pytest.approx(0.035 * scale, abs=1e-9)
+        touching = [c for c in data.contact[:data.ncon] if body in model.geom_bodyid[[c.geom1, c.geom2]]]
+        assert touching == []
+
+
+def test_door_size_is_refused_but_its_mass_scales():
+    with pytest.raises(ValueError, match=r"size_scale must be 1 for door, got 1.2: the door panel hangs on a hinge"):
+        make_env("door", size_scale=1.2)
+    with pytest.raises(ValueError, match=r"size_scale must be 1 for door, got \[0.9, 1.1\]"):
+        make_env("door", size_scale=[0.9, 1.1])
+    env = make_env("door", num_envs=2, seed=0, mass_scale=2.0, threads=1)
+    env.reset()
+    assert np.all(env.mass_scales == 2.0)
+
+
+def test_scales_must_be_a_number_or_a_pair_of_numbers():
+    assert make_env("relocate", size_scale=np.float32(1.1)).scaling.size_range == pytest.approx((1.1, 1.1))
+    for bad in ("12", True, [1.0, 2.0, 3.0], [True, 2.0], None):
+        with pytest.raises(ValueError, match=r"size_scale must be a number or \[low, high\], got "):
+            make_env("relocate", size_scale=bad)
+
+
+def test_recorded_states_that_do_not_fit_are_refused_by_name():
+    env = make_env("hammer", num_envs=2, seed=0, threads=1)
+    nq, nv = env.batch.model.nq, env.batch.model.nv
+    with pytest.raises(ValueError, match=r"hammer: recorded state qpos must have shape \(33,\) or \(2, 33\) "
+                                         r"\(one per simulation\), got \(34,\)"):
+        env.reset_to_state(np.zeros(nq + 1), np.zeros(nv))
+    with pytest.raises(ValueError, match=r"hammer: recorded state board_pos must have shape \(3,\) or \(2, 3\)"):
+        env.reset_to_state(np.zeros(nq), np.zeros(nv), board_pos=np.zeros(2))
+    with pytest.raises(ValueError, match=r"hammer: recorded state qvel has non-finite values"):
+        env.reset_to_state(np.zeros(nq), np.full(nv, np.nan))
+    qvel = np.zeros((2, nv))
+    qvel[1, 0] = 1e12  # finite, but MuJoCo resets a state this fast
+    with pytest.raises(ValueError, match=r"hammer: MuJoCo cannot simulate the recorded state of simulation\(s\) \[1\]"):
+        env.reset_to_state(np.zeros(nq), qvel)
+    board = np.array([[0.05, 0.0, 0.2], [0.05, 0.0, 0.15]])  # one per simulation; target_pos is not read
+    env.reset_to_state(np.zeros(nq), np.zeros(nv), board_pos=board, target_pos=np.zeros(3))
+    np.testing.assert_array_equal(env._fields["body_pos"][:, env.batch.model.body("nail_board").id], board)
+
+
+def test_quaternions_convert_as_mujoco_does_and_a_zero_one_is_the_identity():
+    quats = np.random.default_rng(0).normal(size=(5, 4)) * 3  # not unit length: the conversion normalises
+    for q, mat in zip(quats, quat2mat(quats)):
+        expected = np.zeros(9)
+        mujoco.mju_quat2Mat(expected, q / np.linalg.norm(q))
+        np.testing.assert_allclose(mat, expected.reshape(3, 3), atol=1e-12)
+    np.testing.assert_array_equal(quat2mat(np.zeros((2, 4))), np.broadcast_to(np.eye(3), (2, 3, 3)))
+    np.testing.assert_array_equal(quat2mat([0.0, 0.0, 0.0, 0.0]), np.eye(3))  # a list, not an array
+
+
 def test_nan_action_resets_only_that_simulation():
     env = make_env("door", num_envs=3, seed=0)
     td = env.reset()
@@ -268,6 +326,8 @@ def test_bad_input_messages():
         make_env("door", mass=2)
     with pytest.raises(ValueError, match="seed must be an integer >= 0 or None, got -1"):
         make_env("door", seed=-1)
+    with pytest.raises(ValueError, match=r"threads must be an integer >= 0 \(0: all cores\), got True"):
+        make_env("door", threads=True)
     env = make_env("door", num_envs=2)
     td = env.reset()
     td["action"] = torch.zeros(2, 30)

@@ -115,6 +115,9 @@ def test_bad_grid_and_video_settings_are_refused(tmp_path):
     ranged = EvalConfig(task=TaskConfig("door", mass_scale=[0.5, 1.5]), policy=str(policy), grid=GridConfig(size=[1, 2]))
     with pytest.raises(ValueError, match=r"task.mass_scale is a range \(\[0.5, 1.5\]\): give the grid's values"):
         run_grid(ranged, tmp_path)
+    door_sizes = EvalConfig(task=TaskConfig("door"), policy=str(policy), grid=GridConfig(mass=[1, 2], size=[1, 1.2]))
+    with pytest.raises(ValueError, match=r"grid: size_scale must be 1 for door, got 1.2"):
+        run_grid(door_sizes, tmp_path)  # before its first cell, (1, 1), is evaluated
     actor = make_actor(GaussianMLP(39, 28, [8]))
     with pytest.raises(ValueError, match=r"video width must be a positive multiple of 16 \(H.264 blocks\), got 100"):
         record_episodes(make_env("door"), actor, tmp_path, width=100)

@@ -21,7 +21,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
 from ..config import EvalConfig, refuse_bad_values, thread_checks
-from ..envs import REWARDS, TASKS, check_task, make_env
+from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
 from ..evaluation import evaluate
 from ..policies import load_policy, policy_actor
 from ..report.grid import write_grid
@@ -33,6 +33,7 @@ from ._hydra import CONF_DIR, friendly_errors, register_configs
 def check_eval(cfg: EvalConfig) -> None:
     """Refuse bad values before any episode is run or filmed, naming the key and what was expected."""
     check_task(cfg.task.name)
+    check_scales(cfg.task.name, cfg.task.mass_scale, cfg.task.size_scale, prefix="task.")
     checks = [
         (cfg.seed >= 0, "seed", ">= 0", cfg.seed),
         (cfg.reward.type in REWARDS, "reward.type", " or ".join(REWARDS), cfg.reward.type),
@@ -41,9 +42,11 @@ def check_eval(cfg: EvalConfig) -> None:
         *thread_checks(cfg),
     ]
     refuse_bad_values(checks)
-    if cfg.grid.mass or cfg.grid.size:  # a grid axis not given is the task's one fixed scale
-        cfg.grid.mass or _fixed("task.mass_scale", cfg.task.mass_scale)
-        cfg.grid.size or _fixed("task.size_scale", cfg.task.size_scale)
+    if cfg.grid.mass or cfg.grid.size:
+        masses, sizes = _grid_axes(cfg)
+        for mass in masses:
+            for size in sizes:
+                check_scales(cfg.task.name, mass, size, prefix="grid: ")
 
 
 def _setup(cfg: EvalConfig):
@@ -78,11 +81,16 @@ def _fixed(key: str, scale) -> float:
     return float(scale)
 
 
+def _grid_axes(cfg: EvalConfig) -> tuple[list[float], list[float]]:
+    """The grid's masses and sizes; an axis not given is the task's one fixed scale."""
+    return (cfg.grid.mass or [_fixed("task.mass_scale", cfg.task.mass_scale)],
+            cfg.grid.size or [_fixed("task.size_scale", cfg.task.size_scale)])
+
+
 def run_grid(cfg: EvalConfig, out_dir: Path) -> list[dict]:
     """Success on every grid.mass x grid.size scaling; writes robustness.csv and robustness.png."""
     actor = _setup(cfg)
-    masses = cfg.grid.mass or [_fixed("task.mass_scale", cfg.task.mass_scale)]
-    sizes = cfg.grid.size or [_fixed("task.size_scale", cfg.task.size_scale)]
+    masses, sizes = _grid_axes(cfg)
     cells = robustness_grid(cfg.task.name, actor, masses, sizes, cfg.episodes, seed=cfg.seed, reward=cfg.reward.type,
                             threads=cfg.threads, num_envs=cfg.num_envs, stochastic=cfg.stochastic)
     write_grid(cells, out_dir, title=f"{cfg.task.name}: {Path(cfg.policy).name}, {cfg.episodes} episodes per cell")

@@ -2,7 +2,7 @@
 
 from typing import Optional
 
-from .adroit_env import FRAME_SKIP, REWARDS, AdroitEnv, check_task
+from .adroit_env import FRAME_SKIP, REWARDS, AdroitEnv, check_scales, check_task
 from .tasks import TASKS
 
 
@@ -21,4 +21,4 @@ def make_env(task: str, num_envs: int = 1, reward: str = "shaped", seed: Optiona
     return AdroitEnv(task, num_envs=num_envs, reward=reward, seed=seed, **options)
 
 
-__all__ = ["make_env", "check_task", "AdroitEnv", "TASKS", "REWARDS", "FRAME_SKIP"]
+__all__ = ["make_env", "check_task", "check_scales", "AdroitEnv", "TASKS", "REWARDS", "FRAME_SKIP"]

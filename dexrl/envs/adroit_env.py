@@ -11,8 +11,8 @@ Each step's output carries, besides observation/reward/done flags:
 ``goal_achieved`` (goal holds at this step), ``goal_steps`` (running count in
 this episode), ``success`` (goal_steps above the task's threshold: the released
 code's ``evaluate_success`` read at any step), ``step_count``,
-``invalid_action`` (the action had a NaN/inf: zero control applied and the
-episode truncated) and ``unstable`` (MuJoCo warned of a diverging state or the
+``invalid_action`` (the action had a NaN/inf: the zero action applied, i.e. each
+actuator at the middle of its range, and the episode truncated) and ``unstable`` (MuJoCo warned of a diverging state or the
 state went non-finite: episode truncated). Finished simulations are reset by
 TorchRL's partial reset with fresh randomisation from their own generators.
 """
@@ -29,7 +29,7 @@ from torchrl.envs import EnvBase
 
 from .model import load_model
 from .tasks import TASKS, SimArrays
-from .variations import FIELDS as SCALED_FIELDS, ObjectScaling, Scale
+from .variations import FIELDS as SCALED_FIELDS, ObjectScaling, Scale, parse_scale
 
 FRAME_SKIP = 5
 REWARDS = ("shaped", "sparse")
@@ -42,6 +42,19 @@ def check_task(task: str) -> str:
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
     return task
+
+
+def check_scales(task: str, mass_scale: Scale = 1.0, size_scale: Scale = 1.0, prefix: str = "") -> None:
+    """Refuse a mass or size scale that is malformed, or a size scale for a task that has none.
+
+    prefix goes before the option names in the message (e.g. "task." for a config's keys).
+    """
+    parse_scale(f"{prefix}mass_scale", mass_scale)
+    sizes = parse_scale(f"{prefix}size_scale", size_scale)
+    refused = TASKS[check_task(task)].size_scale_refused
+    if refused and sizes != (1.0, 1.0):
+        raise ValueError(f"{prefix}size_scale must be 1 for {task}, got {size_scale!r}: {refused} "
+                         "(mass_scale works)")
 
 
 class AdroitEnv(EnvBase):
@@ -58,13 +71,14 @@ class AdroitEnv(EnvBase):
         threads: int = 0,
     ):
         check_task(task)
+        check_scales(task, mass_scale, size_scale)
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if reward not in REWARDS:
             raise ValueError(f"unknown reward {reward!r}; valid rewards: {', '.join(REWARDS)}")
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
             raise ValueError(f"seed must be an integer >= 0 or None, got {seed!r}")
-        if not isinstance(threads, (int, np.integer)) or threads < 0:
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 0:
             raise ValueError(f"threads must be an integer >= 0 (0: all cores), got {threads!r}")
         num_envs = int(num_envs)
         super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
@@ -147,25 +161,48 @@ class AdroitEnv(EnvBase):
 
         The keyword names are the task's recorded-state keys (door: door_body_pos;
         hammer: board_pos; pen: desired_orien; relocate: obj_pos, target_pos), as
-        in the released demonstrations' ``init_state_dict``.
+        in the released demonstrations' ``init_state_dict``; keys that follow from
+        those (hammer: target_pos; relocate: hand_qpos, palm_pos) are accepted and, as
+        by the released env's set_env_state, not read.
+        Each value is one state for all simulations or one row per simulation; a
+        wrong shape, a non-finite value or a state MuJoCo cannot simulate is refused.
         """
-        n, model = self.num_envs, self.batch.model
-        unknown = set(fields) - set(self.task.state_fields)
+        n, model, task = self.num_envs, self.batch.model, self.task
+        unknown = set(fields) - set(task.state_fields) - set(task.derived_state_keys)
         if unknown:
             raise ValueError(f"{self.task_name} has no state field(s) {sorted(unknown)}; "
-                             f"expected {sorted(self.task.state_fields)}")
-        qpos, qvel = np.broadcast_to(qpos, (n, model.nq)), np.broadcast_to(qvel, (n, model.nv))
+                             f"expected {sorted(task.state_fields)}")
+        qpos, qvel = self._state_value("qpos", qpos, (model.nq,)), self._state_value("qvel", qvel, (model.nv,))
+        values = {}
+        for key, (field, name) in task.state_fields.items():
+            if key in fields:
+                index = model.body(name).id if field.startswith("body") else model.site(name).id
+                values[field, index] = self._state_value(key, fields[key], getattr(model, field).shape[1:])
         self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._sim.qpos[:] = qpos
         self._sim.qvel[:] = qvel
-        for key, value in fields.items():
-            field, name = self.task.state_fields[key]
-            index = model.body(name).id if field.startswith("body") else model.site(name).id
+        for (field, index), value in values.items():
             self._fields[field][:, index] = value
+        warnings = self.batch.warning[:, _DIVERGENCE, 1].sum(1)
         self.batch.forward()
+        diverged = np.flatnonzero(self.batch.warning[:, _DIVERGENCE, 1].sum(1) > warnings)
+        if len(diverged):
+            raise ValueError(f"{self.task_name}: MuJoCo cannot simulate the recorded state of simulation(s) "
+                             f"{diverged.tolist()} (it warned of a diverging state and reset them)")
         self.goal_steps[:] = 0
         self.step_count[:] = 0
         return self._output(np.zeros(n, bool), np.zeros(n, bool), stepped=False)
+
+    def _state_value(self, key: str, value, shape: tuple) -> np.ndarray:
+        """A recorded state's value as (num_envs, *shape), refused by name if malformed."""
+        value = np.asarray(value, dtype=np.float64)
+        rows = (self.num_envs, *shape)
+        if value.shape not in (tuple(shape), rows):
+            raise ValueError(f"{self.task_name}: recorded state {key} must have shape {tuple(shape)} or {rows} "
+                             f"(one per simulation), got {value.shape}")
+        if not np.isfinite(value).all():
+            raise ValueError(f"{self.task_name}: recorded state {key} has non-finite values")
+        return np.broadcast_to(value, rows)
 
     # -- step ------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -10,8 +10,11 @@ _EPS4 = np.finfo(np.float64).eps * 4.0
 
 
 def quat2mat(quat: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.moveaxis(np.asarray(quat, np.float64), -1, 0)
-    s = 2.0 / np.maximum((quat * quat).sum(-1), np.finfo(np.float64).eps)
+    quat = np.asarray(quat, np.float64)
+    w, x, y, z = np.moveaxis(quat, -1, 0)
+    nq = (quat * quat).sum(-1)
+    regular = nq > np.finfo(np.float64).eps
+    s = np.where(regular, 2.0 / np.where(regular, nq, 1.0), 0.0)  # a near-zero quaternion: the identity
     X, Y, Z = x * s, y * s, z * s
     wX, wY, wZ, xX, xY, xZ = w * X, w * Y, w * Z, x * X, x * Y, x * Z
     yY, yZ, zZ = y * Y, y * Z, z * Z

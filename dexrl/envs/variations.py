@@ -3,11 +3,13 @@
 A scale is either fixed (a number) or a range (low, high) drawn uniformly per
 simulation at every reset. Mass scales the body's mass and inertia; size scales
 its geoms, sites and centre of mass about the body frame (and the inertia by
-size squared, as for a body of that shape). An object that rests on a surface
-(the task's object_rest_height: its body origin's height above that surface)
-is raised or lowered with its size, so that it still starts resting there.
+size squared, as for a body of that shape). An object that starts on (or just
+above) a surface (the task's object_rest_height: its body origin's height
+above that surface) is raised or lowered with its size, so that the whole
+placement scales about the surface: a ball resting on the table still rests on it.
 """
 
+from numbers import Real
 from typing import Sequence, Union
 
 import numpy as np
@@ -18,15 +20,20 @@ FIELDS = ("body_mass", "body_inertia", "body_ipos", "body_pos", "geom_size", "ge
           "site_pos", "site_size")
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, Real) and not isinstance(value, (bool, np.bool_))
+
+
 def parse_scale(name: str, value: Scale) -> tuple[float, float]:
     """A scale as (low, high); a number is the range (v, v)."""
-    if isinstance(value, (int, float)):
+    if _is_number(value):
         low = high = float(value)
     else:
-        try:
-            low, high = (float(v) for v in value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a number or [low, high], got {value!r}") from None
+        is_list = isinstance(value, (Sequence, np.ndarray)) and not isinstance(value, (str, bytes))
+        pair = list(value) if is_list else []
+        if len(pair) != 2 or not all(map(_is_number, pair)):
+            raise ValueError(f"{name} must be a number or [low, high], got {value!r}")
+        low, high = map(float, pair)
     if not (np.isfinite(low) and np.isfinite(high) and 0.0 < low <= high):
         raise ValueError(f"{name} must be positive with low <= high, got {value!r}")
     return low, high

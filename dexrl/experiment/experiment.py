@@ -34,7 +34,7 @@ from ..algorithms import algorithm_checks, build_agent
 from ..collectors import EpisodeSampler, EpisodeStats, episode_stats
 from ..demos import HDF5_SUFFIXES, load_demos
 from ..demos.minari import is_dataset_id
-from ..envs import REWARDS, TASKS, check_task, make_env
+from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, refuse_bad_values, saved_demos_name,
                       thread_checks)
 from ..evaluation import evaluate
@@ -74,6 +74,7 @@ def planned_iterations(cfg: ExperimentConfig) -> int:
 def validate(cfg: ExperimentConfig) -> None:
     """Refuse bad values before any work starts, naming the key and what was expected."""
     check_task(cfg.task.name)
+    check_scales(cfg.task.name, cfg.task.mass_scale, cfg.task.size_scale, prefix="task.")
     checks = [
         (cfg.reward.type in REWARDS, "reward.type", " or ".join(REWARDS), cfg.reward.type),
         (cfg.seed >= 0, "seed", ">= 0", cfg.seed),

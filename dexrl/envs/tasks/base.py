@@ -44,11 +44,14 @@ class Task:
     act_dim: ClassVar[int]
     object_body: ClassVar[str]  # the manipulated object, for mass/size variations
     object_rest_height: ClassVar[float] = 0.0  # its body origin's height above the surface it starts on (0: none)
+    size_scale_refused: ClassVar[str] = ""  # why the object's size cannot be scaled alone ("": it can)
     randomisation: ClassVar[tuple[tuple[str, str, int, float, float], ...]]
     # each entry: (model field, object name, component, low, high), drawn uniformly
     # at every reset; "body_quat" entries are Euler angles handled by the task
     state_fields: ClassVar[dict[str, tuple[str, str]]] = {}
     # extra keys of a recorded initial state -> (model field, object name)
+    derived_state_keys: ClassVar[tuple[str, ...]] = ()
+    # keys the released env records in a state but does not read back (they follow from the others)
 
     def __init__(self, model: mujoco.MjModel):
         self.model = model

@@ -12,6 +12,7 @@ class Door(Task):
     obs_dim = 39
     act_dim = 28
     object_body = "door"
+    size_scale_refused = "the door panel hangs on a hinge in a fixed frame, and a scaled panel jams or gapes"
     randomisation = (
         ("body_pos", "frame", 0, -0.3, -0.2),
         ("body_pos", "frame", 1, 0.25, 0.35),

@@ -13,8 +13,10 @@ class Hammer(Task):
     obs_dim = 46
     act_dim = 26
     object_body = "Object"
+    object_rest_height = 0.035  # its origin's height above the table (z = 0); it starts 1 cm above and drops
     randomisation = (("body_pos", "nail_board", 2, 0.1, 0.25),)
     state_fields = {"board_pos": ("body_pos", "nail_board")}
+    derived_state_keys = ("target_pos",)  # the nail's position, which follows from board_pos
 
     def __init__(self, model):
         super().__init__(model)

@@ -23,8 +23,10 @@ class Pen(Task):
         self.tar_top, self.tar_bottom = self.site("target_top"), self.site("target_bottom")
 
     def randomise(self, fields, ids, u):
+        """The table's entries are the target's Euler angles, written as its quaternion."""
         euler = np.zeros((len(ids), 3))
-        euler[:, :2] = -1.0 + 2.0 * u[:, :2]
+        for k, (_, _, component, low, high) in enumerate(self.randomisation):
+            euler[:, component] = low + (high - low) * u[:, k]
         fields["body_quat"][ids, self.target] = euler2quat(euler)
 
     def _axes(self, sim: SimArrays):

@@ -21,6 +21,7 @@ class Relocate(Task):
         ("site_pos", "target", 2, 0.15, 0.35),
     )
     state_fields = {"obj_pos": ("body_pos", "Object"), "target_pos": ("site_pos", "target")}
+    derived_state_keys = ("hand_qpos", "palm_pos")  # parts of qpos and the palm's position
 
     def __init__(self, model):
         super().__init__(model)
