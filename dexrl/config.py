@@ -188,7 +188,7 @@ class DDPGConfig:
     demos_in_buffer: bool = False  # demo transitions (replayed with the run's reward) kept in the buffer
     prioritized: bool = False  # p = δ² + per_eps (+ demo_bonus), sampled ∝ p^per_alpha, IS weights ^per_beta
     per_alpha: float = 0.6
-    per_beta: float = 0.4
+    per_beta: float = 0.4  # fixed for the whole run (Schaul et al. anneal it to 1)
     per_eps: float = 1e-6
     demo_bonus: float = 1.0
     n_step: int = 1  # > 1: a critic term on n-step targets, weighted nstep_weight

@@ -4,8 +4,9 @@ The demonstrations fill the first slots of one LazyTensorStorage and the
 writer cycles the agent's transitions over the slots after them, so one
 sampler (uniform, or prioritized as in DDPGfD) draws from both. Priorities
 are p = δ² + ε (+ demo_bonus for demo transitions), with ε the sampler's eps,
-sampled in proportion to p^α and weighted by (p / p_min)^-β (torchrl's
-PrioritizedSampler, on the torch trees of .segment_tree).
+sampled in proportion to p^α and weighted by (p^α / p_min^α)^-β, β fixed
+(Schaul et al. anneal it to 1; torchrl's PrioritizedSampler, on the torch trees
+of .segment_tree).
 
 The whole memory (stored transitions, priority trees, writer cursor, sampling
 generator) goes into state_dict as plain tensors, so checkpoints load with
@@ -105,7 +106,7 @@ class ReplayMemory:
                  prioritized: bool = False, alpha: float = 0.6, beta: float = 0.4, eps: float = 1e-6,
                  demo_bonus: float = 0.0):
         size = capacity + (len(demos) if demos is not None else 0)
-        self.prioritized, self.demo_bonus = prioritized, demo_bonus
+        self.demo_bonus = demo_bonus
         sampler = TorchPrioritizedSampler(size, alpha, beta, eps) if prioritized else RandomSampler()
         self.writer = DemoKeepingWriter()
         # its own generator, drawn from torch's: the run's seed fixes it, and it is checkpointed

@@ -8,7 +8,8 @@ policies or tensordicts. One call to :meth:`NaturalGradient.step`:
 2. Fisher-vector products F v = ∇²θ KL(π_old ‖ π_θ) · v + damping · v
    (Hessian-vector products of the mean KL by double back-prop),
 3. x ≈ F⁻¹ g by conjugate gradient,
-4. θ ← θ + α x with α chosen so the step has a fixed KL size δ.
+4. θ ← θ + α x with α = sqrt(δ / gᵀx) (step_rule="eq4": a step's KL is then
+   about δ/2, as in the paper and mjrl) or sqrt(2δ / gᵀx) ("kl": about δ).
 """
 
 from __future__ import annotations
