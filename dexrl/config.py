@@ -144,7 +144,8 @@ class PolicyGradientConfig:
     cg_stop: str = "relative"  # relative: r.r <= 1e-10 g.g before each CG iteration; absolute: r.r < 1e-10 after (mjrl)
     gamma: float = 0.995
     gae_lambda: float = 0.97
-    flat_advantages: str = "zero"  # every sampled reward equal: zero (no RL term) or whiten (mjrl: whitened noise)
+    whiten_advantages: bool = True  # (A - mean) / (std + 1e-6), as mjrl; false: the raw GAE advantages in eq. 6
+    flat_advantages: str = "zero"  # every sampled reward equal: zero (no RL term) or whiten (mjrl: kept, whitened)
     # demo term of eq. 6 (lam0 = 0: NPG)
     lam0: float = 0.1
     lam1: float = 0.95

@@ -71,6 +71,28 @@ def test_flat_advantages_whiten_steps_along_the_baselines_noise_as_mjrl():
 
 
 @needs_shared
+@pytest.mark.parametrize("whiten", [True, False])
+def test_the_papers_demo_weight_is_lam0_times_the_largest_advantage(whiten):
+    """Iteration 1 (k = 0): w = 0.1 x max A, over the whitened advantages or, with
+    whiten_advantages=False, over the raw GAE advantages (eq. 6 as written)."""
+    torch.manual_seed(0)
+    demos = load_demos(DOOR_DEMOS, "door")[:2]
+    env = make_env("door", num_envs=2, reward="shaped", seed=0, threads=1)
+    agent = PolicyGradientAgent(PolicyGradientConfig(bc_epochs=1, whiten_advantages=whiten), env, demos)
+    agent.pretrain()
+    batch = EpisodeSampler(env, agent.actor, 2).sample()
+    with torch.no_grad():
+        advantage = agent.gae(batch.clone())["advantage"][batch["mask"]]
+    expected = (advantage - advantage.mean()) / (advantage.std() + 1e-6) if whiten else advantage
+    metrics = agent.update(batch)
+    assert metrics["npg/rl_signal"] == 1.0 and metrics["npg/skipped"] == 0.0
+    assert metrics["npg/demo_weight"] == pytest.approx(0.1 * expected.max().item(), rel=1e-6)
+    # door's shaped reward is negative until the door moves and the baseline starts at 0: every raw
+    # advantage is negative, and so is eq. 6's weight as written, which pushes away from the demos
+    assert (metrics["npg/demo_weight"] > 0.0) == whiten
+
+
+@needs_shared
 def test_bc_candidates_keeps_the_clone_whose_rollouts_score_best():
     """Most successes first, then the highest return; one candidate needs no rollouts."""
     torch.manual_seed(0)

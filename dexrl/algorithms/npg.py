@@ -1,9 +1,10 @@
 """NPG, BC and DAPG as one on-policy agent (paper sections V and VI).
 
 One iteration: GAE advantages on the sampled episodes (torchrl's estimator with
-the time-feature value baseline), whitened — or zero when every sampled reward
-is the same, so that no step follows the baseline's noise (flat_advantages="whiten":
-whitened anyway, as mjrl); the gradient of eq. 6 from
+the time-feature value baseline), whitened as mjrl does (whiten_advantages=False:
+raw, as eq. 6 is written) — or zero when every sampled reward is the same, so that
+no step follows the baseline's noise (flat_advantages="whiten": kept anyway, as
+mjrl); the gradient of eq. 6 from
 `DAPGLoss` (its demo term vanishes for lam0 = 0, which is NPG); one normalized
 natural-gradient step; the log-std floor; the value baseline refitted on
 discounted returns. BC pretraining on the demonstrations comes first; with
@@ -91,7 +92,7 @@ class PolicyGradientAgent:
         self.optimizer = NaturalGradient(self.policy.parameters(), step_size=cfg.step_size, damping=cfg.damping,
                                          cg_iters=cfg.cg_iters, step_rule=cfg.step_rule, cg_init=cfg.cg_init,
                                          cg_stop=cfg.cg_stop)
-        self.iteration = 0  # RL updates made: k in lam1^k
+        self.iteration = 0  # RL updates made; update k + 1 weighs the demos with lam1^k (mjrl's iter_count)
 
     # -- behaviour cloning -----------------------------------------------------
     def pretrain(self, rollouts: Optional[Callable[[], EpisodeStats]] = None) -> dict:
@@ -143,11 +144,14 @@ class PolicyGradientAgent:
         rewards = batch["next", "reward"][mask]
         # every reward equal (a sparse reward never reached): the advantages are only the
         # baseline's fitting error, and whitening blows that noise up to unit scale;
-        # flat_advantages="whiten" does so anyway, as mjrl does
+        # flat_advantages="whiten" keeps them anyway, as mjrl does
         signal = bool(rewards.max() > rewards.min())
-        whitened = (advantage - advantage.mean()) / (advantage.std() + 1e-6)
+        if self.cfg.whiten_advantages:
+            scaled = (advantage - advantage.mean()) / (advantage.std() + 1e-6)
+        else:
+            scaled = advantage
         keep = signal or self.cfg.flat_advantages == "whiten"
-        rl["advantage"] = whitened if keep else torch.zeros_like(advantage)
+        rl["advantage"] = scaled if keep else torch.zeros_like(advantage)
         inputs = TensorDict(rl=rl.exclude("step_count"), iteration=torch.tensor(self.iteration - 1), batch_size=[])
         if self.demos is not None and self.cfg.lam0 > 0:
             inputs["demo"] = self.demos

@@ -28,7 +28,7 @@ class DAPGLoss(LossModule):
     The demo weight ``w`` depends on the iteration k:
 
     - ``weighting="paper"``: ``w = lam0 * lam1**k * max_rl A``, with A as given
-      (the caller passes whitened advantages). Paper: lam0 = 0.1, lam1 = 0.95.
+      (whitened or raw: the caller's choice). Paper: lam0 = 0.1, lam1 = 0.95.
     - ``weighting="constant"`` (the released code since mid-2018): the RL advantages are
       first divided by ``std(A) + 1e-8``, then ``w = lam0 * lam1**k``; its config uses
       lam0 = 0.01, lam1 = 0.95.
