@@ -21,6 +21,7 @@ from dexrl.algorithms import AGENTS
 from dexrl.collectors.episodes import EpisodeStats
 from dexrl.config import ALGO_CONFIGS, recorded_demos_name
 from dexrl.experiment import Experiment, ExperimentConfig
+from dexrl.experiment.checkpoint import load_checkpoint
 from dexrl.experiment.experiment import claim_run_folder, first_iteration_reaching, validate
 
 REPO = Path(__file__).resolve().parents[1]
@@ -201,6 +202,25 @@ def test_clone_candidates_are_scored_on_rollouts_that_count_as_env_steps(tmp_pat
     assert (scalars / "chosen_candidate.csv").read_text().split(",")[0] == "0"  # logged at iteration 0
     rows = [(scalars / f"candidate{i}_success_rate.csv").read_text() for i in range(3)]
     assert all(r.startswith("0,") for r in rows)
+
+
+@needs_shared
+def test_a_resumed_run_keeps_the_update_threads_it_started_with(tmp_path):
+    """threads may change on resume (MuJoCo steps alike on any count), but torch's float sums depend on
+    its thread count, so the update keeps the run's first one and the run continues exactly."""
+    base = [o for o in TINY if not o.startswith("threads=")] + ["algo=npg", "checkpoint_every=1"]
+    Experiment(composed(*base, "iterations=1", "threads=1"), tmp_path / "run").run()
+    resumed = Experiment(composed(*base, "iterations=2", "threads=2", "resume=true"), tmp_path / "run")
+    seen = []
+    update = resumed.agent.update
+    resumed.agent.update = lambda batch: seen.append(torch.get_num_threads()) or update(batch)
+    try:
+        resumed.run()
+    finally:
+        torch.set_num_threads(1)
+    assert seen == [1] and resumed.env.batch.nthread == 2
+    state = load_checkpoint(tmp_path / "run" / "checkpoints" / "iter_000002.pt")
+    assert state["update_threads"] == 1
 
 
 @needs_shared

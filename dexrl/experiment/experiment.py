@@ -42,7 +42,8 @@ from .checkpoint import checkpoint_iteration, latest_checkpoint, load_checkpoint
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
-RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress", "threads"})  # threads: same results
+# threads: MuJoCo's results do not depend on it, and the update keeps the torch threads the run started with
+RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress", "threads"})
 NUMERIC_PACKAGES = ("mujoco", "torch", "torchrl", "tensordict", "numpy")  # what a run's numbers depend on
 
 
@@ -174,7 +175,9 @@ class Experiment:
     def _build(self, resume_from: Optional[Path]) -> None:
         cfg = self.cfg
         torch.set_num_threads(cfg.torch_threads)
-        self.update_threads = cfg.threads or len(os.sched_getaffinity(0))  # the cores this process may use
+        # the update's torch threads: the cores this process may use; a resumed run keeps its first
+        # count, since torch's float sums (and so the run's numbers) depend on it
+        self.update_threads = cfg.threads or len(os.sched_getaffinity(0))
         # the value net's weight decay drives weights into denormals, which make CPU matmuls ~100x slower
         torch.set_flush_denormal(True)
         torch.manual_seed(cfg.seed)
@@ -244,7 +247,7 @@ class Experiment:
             "history": self.history, "started": self.started, "policy": self.agent.policy_record(),
             "agent": self.agent.state_dict(), "torch_rng": torch.get_rng_state(),
             "env_rng": self.env.rng_state(), "eval_env_rng": self.eval_env.rng_state(),
-            "wandb_id": self.log.wandb_id,
+            "wandb_id": self.log.wandb_id, "update_threads": self.update_threads,
         }
 
     def _restore(self, state: dict) -> Optional[str]:
@@ -254,6 +257,7 @@ class Experiment:
         torch.set_rng_state(state["torch_rng"])
         self.env.set_rng_state(state["env_rng"])
         self.eval_env.set_rng_state(state["eval_env_rng"])
+        self.update_threads = state.get("update_threads", self.update_threads)  # older checkpoints: threads' count
         return state["wandb_id"]
 
     def checkpoint(self) -> None:
