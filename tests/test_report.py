@@ -153,6 +153,32 @@ def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
         assert reason.split(" (")[0] in html
 
 
+def test_runs_with_malformed_values_are_skipped_with_the_reason(tmp_path):
+    """Wrong types where the report needs numbers, names or mappings: each run skipped, the report written."""
+    def malformed(seed, summary=(), config=()):
+        run = write_run(tmp_path / "runs", "door", "dapg", "sparse", seed, n=40, train=[0.95])
+        for name, changes in (("summary.json", summary), ("config.json", config)):
+            data = json.loads((run / name).read_text())
+            (run / name).write_text(json.dumps({**data, **dict(changes)}))
+        return run
+
+    cases = {
+        malformed(0, summary=[("iterations_to_90_eval", "abc")]): "summary.json lacks iterations_to_90_eval",
+        malformed(1, summary=[("seed", [1])]): "its seed=[1] is not a name (seed: an integer >= 0)",
+        malformed(2, summary=[("seed", "two")]): "its seed='two' is not a name",
+        malformed(3, config=[("task", ["door"])]): "its config's task is not a mapping",
+        malformed(4, config=[("demos", "human")]): "its config's demos is not a mapping",
+        malformed(5, summary=[("task", 5)]): "its task=5 is not a name",
+    }
+    write_run(tmp_path / "runs", "door", "dapg", "sparse", 6, n=40, train=[0.95])  # a good one beside them
+    result = write_report([tmp_path / "runs"], tmp_path / "report")
+    reasons = {s.path: s.reason for s in result.skipped}
+    assert set(reasons) == set(cases)
+    for path, reason in cases.items():
+        assert reasons[path].startswith(reason), reasons[path]
+    assert [r.seed for r in result.runs] == [6] and (tmp_path / "report" / "report.html").is_file()
+
+
 def test_a_run_resumed_for_more_iterations_is_in_progress_not_finished(tmp_path):
     """resume=true iterations=150 on a run that ended at 100 rewrites config.json; until it ends again its
     summary.json is the earlier end's, and the report must not count that as the run's N."""

@@ -39,7 +39,10 @@ def discover(dirs: list[Path]) -> tuple[list[Run], list[Evaluation], list[Skippe
         seen.add(path.resolve())
         kind = _kind(path)
         if kind in ("run", "eval"):
-            found = read_run(path) if kind == "run" else read_evaluation(path)
+            try:
+                found = read_run(path) if kind == "run" else read_evaluation(path)
+            except Exception as e:  # a malformation no check above foresaw: listed, never fatal
+                found = Skipped(path, f"unreadable ({type(e).__name__}: {(str(e).splitlines() or [''])[0]})")
             {Run: runs, Evaluation: evaluations, Skipped: skipped}[type(found)].append(found)
         elif not kind:
             pending[:0] = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith("."))

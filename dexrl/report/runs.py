@@ -25,6 +25,7 @@ SUMMARY_NUMBERS = ("iterations", "trajectories_per_iter", "horizon")  # integers
 FAILURE_FILE = "error.txt"  # what a failed sweep job leaves in its folder (dexrl.cli._hydra)
 CONFIG_FILES = ("config.json", ".hydra/config.yaml")
 VARIANT_SECTIONS = ("task", "algo", "reward")  # a run's settings whose differences make another method
+CONFIG_SECTIONS = (*VARIANT_SECTIONS, "demos")  # mappings in every config dexrl writes
 VARIANT_TOP = ("trajectories_per_iter",)
 IDENTITY = ("task.name", "algo.name", "reward.type")  # already in the key
 
@@ -145,8 +146,12 @@ def _read_summary(path: Path) -> tuple[Optional[dict], Optional[str]]:
     n = summary.get("iterations_to_90", "missing")
     if n is not None and not _is_count(n):
         bad.append("iterations_to_90")
+    n_eval = summary.get("iterations_to_90_eval")  # absent in no summary dexrl wrote, but optional here
+    if n_eval is not None and not _is_count(n_eval):
+        bad.append("iterations_to_90_eval")
     if bad:
-        return None, f"summary.json lacks {', '.join(bad)} (expected integers >= 0; iterations_to_90 may be null)"
+        return None, (f"summary.json lacks {', '.join(bad)} (expected integers >= 0; iterations_to_90 and "
+                      "iterations_to_90_eval may be null)")
     return summary, None
 
 
@@ -199,6 +204,9 @@ def read_run(path: Path) -> Union[Run, Skipped]:
         message = (failure.read_text(errors="replace").splitlines() or ["(no message)"])[0]
         return Skipped(path, f"failed: {message}")
     config, why = _read_config(path)
+    not_mappings = [k for k in CONFIG_SECTIONS if config is not None and not isinstance(config.get(k, {}), dict)]
+    if not_mappings:
+        return Skipped(path, f"its config's {', '.join(not_mappings)} is not a mapping")
     if summary is not None and _planned(config or {}) not in (None, summary["iterations"]):
         summary = None  # resume=true with more iterations: the summary is of the run's earlier end
     fields = {"task": "task.name", "algo": "algo.name", "reward": "reward.type", "seed": "seed"}
@@ -207,6 +215,9 @@ def read_run(path: Path) -> Union[Run, Skipped]:
     if missing:
         return Skipped(path, why if config is None and summary is None else
                        f"neither summary.json nor the config gives {', '.join(missing)}")
+    malformed = [f"{k}={v!r}" for k, v in identity.items() if not (_is_count(v) if k == "seed" else isinstance(v, str))]
+    if malformed:
+        return Skipped(path, f"its {', '.join(malformed)} is not a name (seed: an integer >= 0)")
     files = _run_files(path)
     if summary is None and not files:
         return Skipped(path, "never started: no config.json, metrics or checkpoints (refused at start?)")
