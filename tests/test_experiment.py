@@ -21,8 +21,8 @@ from dexrl.algorithms import AGENTS
 from dexrl.collectors.episodes import EpisodeStats
 from dexrl.config import ALGO_CONFIGS, recorded_demos_name
 from dexrl.experiment import Experiment, ExperimentConfig
-from dexrl.experiment.checkpoint import load_checkpoint
-from dexrl.experiment.experiment import claim_run_folder, first_iteration_reaching, validate
+from dexrl.experiment.checkpoint import load_checkpoint, write_atomically, write_text_atomically
+from dexrl.experiment.experiment import RunRefused, claim_run_folder, first_iteration_reaching, validate
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["trajectories_per_iter=4", "num_envs=4", "eval.episodes=2", "eval.every=1", "wandb=false",
@@ -221,6 +221,30 @@ def test_a_resumed_run_keeps_the_update_threads_it_started_with(tmp_path):
     assert seen == [1] and resumed.env.batch.nthread == 2
     state = load_checkpoint(tmp_path / "run" / "checkpoints" / "iter_000002.pt")
     assert state["update_threads"] == 1
+
+
+def test_a_write_cut_short_leaves_the_old_file_whole(tmp_path):
+    path = tmp_path / "summary.json"
+    write_text_atomically(path, '{"iterations": 1}')
+
+    def crash(f):
+        f.write('{"iterat')
+        raise KeyboardInterrupt  # killed mid-write
+
+    with pytest.raises(KeyboardInterrupt):
+        write_atomically(path, crash, mode="w")
+    assert path.read_text() == '{"iterations": 1}' and [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+
+@needs_shared
+def test_a_run_whose_config_file_is_unreadable_is_refused_by_name_on_resume(tmp_path):
+    base = ["algo=npg", "checkpoint_every=1", *TINY]
+    Experiment(composed(*base, "iterations=1"), tmp_path / "run").run()
+    config = tmp_path / "run" / "config.json"
+    config.write_text(config.read_text()[:40])
+    with pytest.raises(RunRefused, match=re.escape(f"resume=true in {tmp_path / 'run'}, but its config {config} "
+                                                   "cannot be read (")):
+        Experiment(composed(*base, "iterations=2", "resume=true"), tmp_path / "run")
 
 
 @needs_shared

@@ -1,23 +1,37 @@
-"""Checkpoints that survive a crash: written to a temporary file, then renamed into place."""
+"""Files that survive a crash: written to a temporary file, then renamed into place."""
 
 import os
 from pathlib import Path
-from typing import Optional
+from typing import IO, Callable, Optional
 
 import torch
 
 KEEP = 2  # the newest checkpoints kept; older ones are removed
 
 
+def write_atomically(path: Path, write: Callable[[IO], None], mode: str = "wb") -> Path:
+    """write(file) into a temporary file beside path, on disk, then renamed to path: a crash at any
+    point leaves either the old file or the new one whole, never a part of either."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with open(tmp, mode, **({} if "b" in mode else {"newline": ""})) as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())  # on disk before the rename makes it the file: a power cut leaves the older one
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def write_text_atomically(path: Path, text: str) -> Path:
+    return write_atomically(path, lambda f: f.write(text), mode="w")
+
+
 def save_checkpoint(directory: Path, iteration: int, state: dict) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
-    path = directory / f"iter_{iteration:06d}.pt"
-    tmp = path.with_suffix(".tmp")
-    with open(tmp, "wb") as f:
-        torch.save(state, f)
-        f.flush()
-        os.fsync(f.fileno())  # on disk before the rename makes it the latest: a power cut leaves the older one
-    os.replace(tmp, path)
+    path = write_atomically(directory / f"iter_{iteration:06d}.pt", lambda f: torch.save(state, f))
     for old in sorted(directory.glob("iter_*.pt"))[:-KEEP]:
         old.unlink()
     return path

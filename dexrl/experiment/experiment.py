@@ -38,7 +38,8 @@ from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, refuse_bad_values, saved_demos_name,
                       thread_checks)
 from ..evaluation import evaluate
-from .checkpoint import checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint
+from .checkpoint import (checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint, write_atomically,
+                         write_text_atomically)
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
@@ -163,7 +164,7 @@ class Experiment:
         self._lock = claim_run_folder(self.run_dir)
         config_file = self.run_dir / "config.json"
         if resume_from is None:  # a run in progress from here on (dexrl-report), until its setup fails
-            config_file.write_text(json.dumps(asdict(cfg), indent=1))
+            write_text_atomically(config_file, json.dumps(asdict(cfg), indent=1))
         try:
             self._build(resume_from)
         except BaseException:
@@ -199,11 +200,20 @@ class Experiment:
         self.log = RunLog(self.run_dir, cfg.wandb, asdict(cfg), wandb_id)
         if resume_from is not None:  # a fresh run wrote its config.json when it claimed the folder
             self.log.truncate_after(self.iteration)
-            (self.run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
+            write_text_atomically(self.run_dir / "config.json", json.dumps(asdict(cfg), indent=1))
 
     def _check_same_run(self) -> None:
         """A resumed run must be the same run: only its length and display may change."""
-        saved = json.loads((self.run_dir / "config.json").read_text())
+        config_file = self.run_dir / "config.json"
+        try:
+            saved = json.loads(config_file.read_text())
+        except (OSError, ValueError) as e:
+            raise RunRefused(f"resume=true in {self.run_dir}, but its config {config_file} cannot be read "
+                             f"({(str(e).splitlines() or [type(e).__name__])[0]}): the run's own record of its "
+                             "settings is needed to continue it; the composed config is also in .hydra/config.yaml "
+                             "there") from None
+        if not isinstance(saved, dict):
+            raise RunRefused(f"resume=true in {self.run_dir}, but its config {config_file} is not a JSON object")
         now = json.loads(json.dumps(asdict(self.cfg)))
         if isinstance(saved.get("algo"), dict):  # settings added since: the run had their defaults
             saved["algo"] = json.loads(json.dumps(completed_algo(saved["algo"])))
@@ -347,8 +357,8 @@ class Experiment:
             "trajectories_per_iter": self.cfg.trajectories_per_iter, "horizon": TASKS[self.cfg.task.name].horizon,
             "versions": package_versions(),
         }
-        torch.save(self.agent.policy_record(), self.run_dir / "policy.pt")
-        (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+        write_atomically(self.run_dir / "policy.pt", lambda f: torch.save(self.agent.policy_record(), f))
+        write_text_atomically(self.run_dir / "summary.json", json.dumps(summary, indent=1))
         self.log.close()
         self.sampler.shutdown()
         self._lock.close()

@@ -11,6 +11,8 @@ from typing import Optional
 
 from torchrl.record.loggers.csv import CSVLogger
 
+from .checkpoint import write_atomically
+
 
 class RunLog:
     def __init__(self, run_dir: Path, use_wandb: bool, config: dict, wandb_id: Optional[str] = None):
@@ -47,8 +49,8 @@ class RunLog:
         for path in self.scalars_dir.rglob("*.csv"):
             with open(path, newline="") as f:
                 rows = [r for r in csv.reader(f) if r and int(float(r[0])) <= step]
-            with open(path, "w", newline="") as f:
-                csv.writer(f, lineterminator="\n").writerows(rows)  # as torchrl's CSVLogger writes them
+            # as torchrl's CSVLogger writes them; atomically, so a crash here loses no checkpointed row
+            write_atomically(path, lambda f: csv.writer(f, lineterminator="\n").writerows(rows), mode="w")
 
     def close(self) -> None:
         for fd in self.csv.experiment.files.values():
