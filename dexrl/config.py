@@ -12,7 +12,7 @@ Their defaults are the paper's DAPG (algo PolicyGradientConfig()), which reads d
 
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, Optional
+from typing import Any, ClassVar, Optional
 
 
 @dataclass
@@ -123,6 +123,9 @@ def saved_demos_name(demos: dict) -> str:
 class PolicyGradientConfig:
     """NPG, BC and DAPG: one family (BC pretraining, then natural-gradient steps on eq. 6)."""
 
+    # the run's top-level settings that change what this family learns (the report tells runs apart by them)
+    run_settings: ClassVar[tuple[str, ...]] = ("trajectories_per_iter",)
+
     name: str = "dapg"
     rl: bool = True  # False: behaviour cloning only
     # policy (docs/algorithms.md: (32, 32) tanh, log-std 0 with a floor of -3)
@@ -170,6 +173,9 @@ class DDPGConfig:
     Schaul et al.).
     """
 
+    # num_envs too: an agent learns after each round of num_envs episodes
+    run_settings: ClassVar[tuple[str, ...]] = ("trajectories_per_iter", "num_envs")
+
     name: str = "ddpg"
     rl: bool = True  # False: pretraining on the demos only
     hidden_sizes: list[int] = field(default_factory=lambda: [400, 300])  # actor and critic
@@ -209,6 +215,14 @@ def saved_algo_config(algo: dict):
         if set(algo) <= {f.name for f in fields(cls)}:
             return cls(**algo)
     raise ValueError(f"saved algo config {algo.get('name')!r} fits no algorithm family")
+
+
+def algo_run_settings(algo: dict) -> tuple[str, ...]:
+    """The top-level settings that change what a saved run's algorithm family learns."""
+    try:
+        return saved_algo_config(algo).run_settings
+    except (TypeError, ValueError):
+        return PolicyGradientConfig.run_settings
 
 
 def completed_algo(algo: dict) -> dict:

@@ -239,6 +239,26 @@ def test_runs_that_differ_in_a_setting_are_separate_methods_named_by_it(tmp_path
     assert sorted(k[-1] for k in bands) == ["algo.step_size=0.05", "algo.step_size=0.1", "algo.step_size=0.2"]
 
 
+def test_ddpg_runs_that_learn_after_rounds_of_other_sizes_are_separate_methods(tmp_path):
+    """An off-policy agent learns after each round of num_envs episodes, so num_envs tells DDPG runs apart
+    (0 is trajectories_per_iter); an on-policy run samples the same episodes' count in any rounds."""
+    def run(algo, seed, num_envs, **algo_config):
+        path = write_run(tmp_path / f"{algo}{num_envs}", "door", algo, "shaped", seed, n=None, train=[0.0],
+                         algo_config=algo_config.items())
+        config = json.loads((path / "config.json").read_text())
+        (path / "config.json").write_text(json.dumps({**config, "num_envs": num_envs}))
+
+    run("ddpg", 0, 8, update_to_data=0.1)
+    run("ddpg", 1, 8, update_to_data=0.1)
+    run("ddpg", 0, 0, update_to_data=0.1)
+    run("ddpg", 1, 200, update_to_data=0.1)
+    run("npg", 0, 8)
+    run("npg", 1, 200)
+    write_report([tmp_path], tmp_path / "report")
+    rows = {(r["algo"], r["variant"]): r["seeds"] for r in csv.DictReader(open(tmp_path / "report" / "table1.csv"))}
+    assert rows == {("ddpg", "num_envs=8"): "2", ("ddpg", "num_envs=200"): "2", ("npg", ""): "2"}
+
+
 def test_a_method_keeps_one_label_on_every_task(tmp_path):
     """Algorithm settings are compared across tasks (relocate's only NPG run is still "step_size=0.05", door's
     other one "0.2"); task settings among one task's runs (pen's horizon is no variant, relocate's mass is)."""

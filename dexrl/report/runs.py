@@ -17,7 +17,7 @@ from typing import Optional, Union
 
 import yaml
 
-from ..config import completed_algo, recorded_demos_name
+from ..config import algo_run_settings, completed_algo, recorded_demos_name
 from .scalars import read_scalars
 
 CURVES = ("train/success_rate", "train/return", "eval/success_rate", "eval/return")
@@ -26,7 +26,6 @@ FAILURE_FILE = "error.txt"  # what a failed sweep job leaves in its folder (dexr
 CONFIG_FILES = ("config.json", ".hydra/config.yaml")
 VARIANT_SECTIONS = ("task", "algo", "reward")  # a run's settings whose differences make another method
 CONFIG_SECTIONS = (*VARIANT_SECTIONS, "demos")  # mappings in every config dexrl writes
-VARIANT_TOP = ("trajectories_per_iter",)
 IDENTITY = ("task.name", "algo.name", "reward.type")  # already in the key
 
 
@@ -68,7 +67,8 @@ class Run:
 
     def settings(self) -> dict[str, str]:
         """{"algo.step_size": "0.2", ...}: the settings that change what the run learns, as text."""
-        flat = {k: self.config[k] for k in VARIANT_TOP if k in self.config}
+        top = {**self.config, "num_envs": self.config.get("num_envs") or self.config.get("trajectories_per_iter")}
+        flat = {k: top[k] for k in algo_run_settings(self.config.get("algo") or {}) if top.get(k) is not None}
         for section in VARIANT_SECTIONS:
             values = self.config.get(section) or {}
             if section == "algo" and isinstance(values, dict):  # settings added since: the run had their defaults
