@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import pickle
 from pathlib import Path
 
@@ -174,3 +175,19 @@ def test_a_dexrl_policy_file_with_missing_or_misfit_parts_is_refused_by_name(tmp
     torch.save({**record, "hidden_sizes": [16]}, misfit)
     with pytest.raises(ValueError, match=r"policy file .*misfit\.pt: its weights do not fit its sizes"):
         load_policy(misfit)
+
+
+def test_a_run_folder_stands_for_its_newest_policy(tmp_path):
+    """policy.pt (the run's end), unless a checkpoint is newer: a run resumed for more iterations."""
+    final, later = GaussianMLP(39, 28, [8]), GaussianMLP(39, 28, [8])
+    with torch.no_grad():
+        later.log_std.fill_(-1.0)
+    (tmp_path / "checkpoints").mkdir()
+    torch.save(policy_record(final), tmp_path / "policy.pt")
+    checkpoint = tmp_path / "checkpoints" / "iter_000060.pt"
+    torch.save({"policy": policy_record(later)}, checkpoint)
+    os.utime(tmp_path / "policy.pt", ns=(10**18, 10**18))
+    os.utime(checkpoint, ns=(10**18 + 10**9, 10**18 + 10**9))  # written a second after the end
+    assert torch.equal(load_policy(tmp_path, 39, 28).log_std, later.log_std)
+    os.utime(checkpoint, ns=(10**18 - 10**9, 10**18 - 10**9))  # the end's own checkpoint, before policy.pt
+    assert torch.equal(load_policy(tmp_path, 39, 28).log_std, final.log_std)

@@ -61,18 +61,18 @@ def save_policy(net: Policy, path) -> None:
 
 
 def _run_folder_policy(run_dir: Path) -> Path:
-    if (run_dir / "policy.pt").is_file():
-        return run_dir / "policy.pt"
-    checkpoints = sorted(run_dir.glob("checkpoints/iter_*.pt"))
-    if checkpoints:
-        return checkpoints[-1]
+    """policy.pt, unless a checkpoint is newer (the run resumed for more iterations since): the latest."""
+    final = run_dir / "policy.pt"
+    found = [p for p in (final, *sorted(run_dir.glob("checkpoints/iter_*.pt"))[-1:]) if p.is_file()]
+    if found:
+        return max(found, key=lambda p: (p.stat().st_mtime_ns, p == final))
     raise FileNotFoundError(f"policy {run_dir} is a folder without policy.pt or checkpoints/iter_*.pt: "
                             "give a policy file, a checkpoint or a dexrl run folder")
 
 
 def load_policy(path, obs_dim: int | None = None, act_dim: int | None = None) -> Policy:
     """A dexrl policy file, a dexrl run checkpoint (its policy) or an mjrl policy pickle; a run folder
-    stands for its policy.pt (written at the end), else its latest checkpoint."""
+    stands for its policy.pt (written at the end), or its latest checkpoint if that is newer or alone."""
     path = Path(path)
     if path.is_dir():
         path = _run_folder_policy(path)
