@@ -81,7 +81,13 @@ def test_sparse_reward_is_goal_indicator_and_success_counts_goal_steps():
         td = env.step(td.set("action", torch.zeros(1, 28)))["next"]
         hinge = env._sim.qpos[0, env.task.hinge]
         assert td["reward"].item() == float(hinge >= 1.35)
-    assert td["goal_steps"].item() == 27 and td["success"].item()
+        assert td["goal_steps"].item() == k and td["success"].item() == (k > 25)  # more than 25 goal steps
+
+
+def test_success_thresholds_are_the_specs():
+    """../shared/spec/ADROIT.md: success is the goal held for more than 25 steps (pen: 20); the step at
+    which door's count passes 25 is checked above."""
+    assert {t: c.success_steps for t, c in TASKS.items()} == {"relocate": 25, "pen": 20, "door": 25, "hammer": 25}
 
 
 def test_same_seed_same_trajectories_other_seed_differs():
@@ -149,9 +155,14 @@ def test_partial_reset_keeps_the_others_running():
             if e + 1 < steps.shape[1]:
                 assert steps[i, e + 1] == 1
         assert (steps[i] <= 100).all()
-    # horizon: without a drop an episode lasts exactly 100 steps
-    lengths = torch.diff(torch.nonzero(done[0]).flatten(), prepend=torch.tensor([-1]))
-    assert lengths.max() <= 100
+    # each episode counts its steps from 1; without a drop it lasts exactly the horizon, 100 steps
+    terminated = out["terminated"][..., 0]
+    for i in range(4):
+        ends = torch.nonzero(done[i]).flatten().tolist()
+        for start, end in zip([0] + [e + 1 for e in ends[:-1]], ends):
+            length = end - start + 1
+            assert torch.equal(steps[i, start:end + 1], torch.arange(1, length + 1))
+            assert length == 100 if not terminated[i, end] else length <= 100
     drops = out["terminated"][..., 0]
     assert (out["reward"][..., 0][drops] < -4).all()  # the -5 drop penalty
 
@@ -228,6 +239,24 @@ def test_a_resized_ball_starts_resting_on_the_table_and_a_resized_hammer_keeps_i
     np.testing.assert_allclose(hammer._fields["body_ipos"][:, body], 1.5 * hammer.batch.model.body_ipos[[body, body]])
 
 
+def test_every_scaling_starts_from_the_same_initial_states():
+    """A robustness grid's cells differ in the object alone: the same seed draws the same ball and target
+    positions whatever its mass and size, reset after reset."""
+    def starts(mass, size):
+        env = make_env("relocate", num_envs=4, seed=0, mass_scale=mass, size_scale=size, threads=1)
+        draws = []
+        for _ in range(2):
+            env.reset()
+            draws.append(np.concatenate([env._fields["body_pos"][:, env.task.obj, :2],
+                                         env._fields["site_pos"][:, env.task.site("target")]], 1))
+        return np.stack(draws)
+
+    nominal = starts(1.0, 1.0)
+    assert not np.array_equal(nominal[0], nominal[1])  # each reset draws anew
+    for mass, size in ((10.0, 1.0), (1.0, 0.5), (0.5, [0.8, 1.2])):
+        np.testing.assert_array_equal(starts(mass, size), nominal)
+
+
 def test_a_resized_hammer_starts_above_the_table_as_at_its_size():
     """Its placement scales about the table: a larger hammer does not start inside it."""
     for scale in (0.7, 1.5):
@@ -299,8 +328,16 @@ def test_nan_action_resets_only_that_simulation():
     flags = out["next", "invalid_action"][:, 0].tolist()
     assert flags == [False, True, False]
     assert out["next", "done"][:, 0].tolist() == [False, True, False]
+    assert out["next", "truncated"][:, 0].tolist() == [False, True, False] and not out["next", "terminated"].any()
     assert td["step_count"][:, 0].tolist() == [4, 0, 4]
     assert torch.isfinite(out["next", "observation"]).all()
+    # the NaN action's step applied the zero action (each actuator mid-range), as the same env stepping zeros
+    same = make_env("door", num_envs=3, seed=0)
+    td = same.reset()
+    for _ in range(4):
+        td["action"] = torch.zeros(3, 28)
+        zeros, td = same.step_and_maybe_reset(td)
+    assert torch.equal(out["next", "observation"], zeros["next", "observation"])
 
 
 def test_unstable_simulation_is_flagged_and_reset():

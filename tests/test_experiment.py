@@ -144,6 +144,17 @@ def test_a_skipped_update_is_warned_about_in_the_runs_log(tmp_path):
     assert json.loads((run / "summary.json").read_text())["iterations"] == 1
 
 
+def test_the_summary_takes_n_from_sampled_episodes_and_the_final_success_from_the_last_evaluation(tmp_path):
+    ex = Experiment(composed("task=pen", "algo=npg", "iterations=3", *TINY, "algo.bc_epochs=0"), tmp_path / "run")
+    ex.iteration = 3
+    ex.history = [{"iteration": 1, "train/success_rate": 0.5, "eval/success_rate": 0.0},
+                  {"iteration": 2, "train/success_rate": 0.9, "eval/success_rate": 0.8},
+                  {"iteration": 3, "train/success_rate": 0.7, "eval/success_rate": 0.95}]
+    s = ex.finish()
+    assert (s["iterations_to_90"], s["iterations_to_90_eval"], s["final_success_rate"]) == (2, 3, 0.95)
+    assert (s["trajectories_per_iter"], s["horizon"]) == (4, 100)  # what the report's robot hours come from
+
+
 def metrics(run: Path) -> dict:
     """Every logged scalar but the timings, byte for byte."""
     scalars = run / "metrics" / "scalars"
@@ -163,6 +174,7 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
     assert json.loads((run / "summary.json").read_text()) == summary
     assert summary["env_steps"] == (2 * 4 * 200 if algo != "bc" else 0)
     assert summary["versions"]["mujoco"] == mujoco.__version__ and summary["versions"]["torch"] == torch.__version__
+    assert set(summary["versions"]) == {"mujoco", "torch", "torchrl", "tensordict", "numpy"}
     assert (run / "policy.pt").is_file() and list((run / "checkpoints").glob("iter_*.pt"))
     rows = (run / "metrics" / "scalars" / "eval" / "success_rate.csv").read_text().splitlines()
     assert len(rows) == (3 if algo != "bc" else 1)  # iteration 0 (after BC) and every iteration

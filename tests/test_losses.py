@@ -111,7 +111,10 @@ def losses_and_inputs(net, batch):
 
 
 def test_losses_touch_only_their_parameters_and_not_their_input(net, batch):
+    # the advantages as a value baseline's output, still in its graph: a loss must treat them as data
     value = ValueBaseline(OBS).double()
+    rl = batch["rl"]
+    batch["rl", "advantage"] = value(rl["observation"], torch.arange(N_RL, dtype=torch.float64)[:, None])
     for loss_fn, td in losses_and_inputs(net, batch):
         net.zero_grad(set_to_none=True)
         before = td.clone()

@@ -20,9 +20,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def write_run(root: Path, task: str, algo: str, reward: str, seed: int, n=None, train=(), evals=(), steps=(),
-              horizon=200, finished=True, demos=None, algo_config=(), task_config=()) -> Path:
+              horizon=200, finished=True, demos=None, algo_config=(), task_config=(), final_success=0.5) -> Path:
     """A run folder as dexrl writes it: config.json, metrics/scalars/*.csv, summary.json if finished.
 
+    Its mean policy reaches 90 % one iteration after its sampled episodes (N + 1), so the two Ns differ.
     demos: the config's demos.name (None: a config written before that key existed);
     algo_config, task_config: (key, value) pairs of the config's algo and task sections besides their names."""
     run = root / f"{task}-{algo}-{reward}{'' if demos is None else '-' + demos}" / f"seed{seed}"
@@ -39,7 +40,8 @@ def write_run(root: Path, task: str, algo: str, reward: str, seed: int, n=None, 
         (scalars / f"{name}.csv").write_text("".join(f"{i},{v}\n" for i, v in enumerate(values, first)))
     if finished:
         summary = {"task": task, "algo": algo, "reward": reward, "seed": seed, "iterations": 100,
-                   "iterations_to_90": n, "iterations_to_90_eval": n, "final_success_rate": 0.5, "env_steps": 0,
+                   "iterations_to_90": n, "iterations_to_90_eval": None if n is None else n + 1,
+                   "final_success_rate": final_success, "env_steps": 0,
                    "wall_time_s": 3600.0, "trajectories_per_iter": 200, "horizon": horizon}
         (run / "summary.json").write_text(json.dumps(summary))
     return run
@@ -50,9 +52,12 @@ def sweep(tmp_path_factory) -> Path:
     """Door: DAPG sparse N = 40, 44, ∞ and NPG shaped N = 146, 150; pen DAPG sparse N = 30 (horizon 100);
     hammer NPG sparse ∞, ∞, one corrupt summary.json, one run in progress; one failed job, one bad config."""
     root = tmp_path_factory.mktemp("runs")
-    write_run(root, "door", "dapg", "sparse", 0, n=40, train=[0.5, 0.95], evals=[0.0, 0.6, 1.0], steps=[40000, 80000])
-    write_run(root, "door", "dapg", "sparse", 1, n=44, train=[0.3, 0.85], evals=[0.0, 0.2, 0.9], steps=[40000, 80000])
-    write_run(root, "door", "dapg", "sparse", 2, n=None, train=[0.1, 0.2], evals=[0.0], steps=[39000, 79000])
+    write_run(root, "door", "dapg", "sparse", 0, n=40, train=[0.5, 0.95], evals=[0.0, 0.6, 1.0], steps=[40000, 80000],
+              final_success=0.1)
+    write_run(root, "door", "dapg", "sparse", 1, n=44, train=[0.3, 0.85], evals=[0.0, 0.2, 0.9], steps=[40000, 80000],
+              final_success=0.5)
+    write_run(root, "door", "dapg", "sparse", 2, n=None, train=[0.1, 0.2], evals=[0.0], steps=[39000, 79000],
+              final_success=0.6)
     no_demos = [("bc_epochs", 0), ("lam0", 0.0)]  # plain NPG; seed 1 as older dexrl recorded it: the default demos
     write_run(root, "door", "npg", "shaped", 0, n=146, train=[0.1], demos="none", algo_config=no_demos)
     write_run(root, "door", "npg", "shaped", 1, n=150, train=[0.2], demos="human", algo_config=no_demos)
@@ -116,6 +121,7 @@ def test_table_one_has_the_known_medians_spreads_and_hours(report):
     dapg = rows["door", "dapg", "sparse"]
     assert (dapg["seeds"], dapg["n_median"], dapg["n_min"], dapg["n_max"]) == ("3", "44.0", "40.0", "inf")
     assert dapg["n_per_seed"] == "40.0 44.0 inf"
+    assert (dapg["n_eval_median"], float(dapg["final_success_mean"])) == ("45.0", pytest.approx(0.4))  # 41, 45, ∞
     assert float(dapg["hours_median"]) == pytest.approx(44 * 200 * 200 * 0.01 / 3600)
     npg = rows["door", "npg", "shaped"]
     assert (npg["n_median"], float(npg["hours_median"])) == ("148.0", pytest.approx(148 * 400 / 3600))
@@ -131,8 +137,8 @@ def test_table_one_has_the_known_medians_spreads_and_hours(report):
     assert "| NPG (sp) | ∞ (∞–∞) | ∞ | – | – | – | – |" in md
     # beside each row, the paper's N for the same task, algorithm and reward
     assert (dapg["paper_n"], npg["paper_n"], hammer["paper_n"]) == ("42.0", "146.0", "inf")
-    assert "| door | DAPG (sp) | 3 | 0: 40, 1: 44, 2: ∞ | 44 | 0.50 | 0 | 42 |" in md
-    assert "| door | DAPG (sp, expert demos) | 1 | 0: 12 | 12 | 0.50 | 0 | – |" in md
+    assert "| door | DAPG (sp) | 3 | 0: 40, 1: 44, 2: ∞ | 45 | 0.40 | 0 | 42 |" in md
+    assert "| door | DAPG (sp, expert demos) | 1 | 0: 12 | 13 | 0.50 | 0 | – |" in md
 
 
 def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
@@ -259,6 +265,16 @@ def test_ddpg_runs_that_learn_after_rounds_of_other_sizes_are_separate_methods(t
     assert rows == {("ddpg", "num_envs=8"): "2", ("ddpg", "num_envs=200"): "2", ("npg", ""): "2"}
 
 
+def test_runs_of_other_batch_sizes_are_separate_methods(tmp_path):
+    for seed, trajectories in ((0, 200), (1, 200), (0, 100)):
+        path = write_run(tmp_path / f"t{trajectories}", "door", "npg", "shaped", seed, n=150, train=[0.0])
+        config = json.loads((path / "config.json").read_text())
+        (path / "config.json").write_text(json.dumps({**config, "trajectories_per_iter": trajectories}))
+    write_report([tmp_path], tmp_path / "report")
+    rows = {r["variant"]: r["seeds"] for r in csv.DictReader(open(tmp_path / "report" / "table1.csv"))}
+    assert rows == {"trajectories_per_iter=200": "2", "trajectories_per_iter=100": "1"}
+
+
 def test_a_method_keeps_one_label_on_every_task(tmp_path):
     """Algorithm settings are compared across tasks (relocate's only NPG run is still "step_size=0.05", door's
     other one "0.2"); task settings among one task's runs (pen's horizon is no variant, relocate's mass is)."""
@@ -329,7 +345,7 @@ def test_html_is_self_contained_with_configs_a_click_away(report):
     # Table I as in table1.md, with the paper's N beside each row
     assert "<th>Paper N</th>" in html
     assert html.count("<div>mujoco 4.0.1, torch 2.13.0</div>") == 1  # the one run whose summary names them
-    assert "<td>door</td><td>DAPG (sp)</td><td>3</td><td>44 (40–∞)</td><td>4.89</td><td>44</td><td>0</td><td>42</td>" in html
+    assert "<td>door</td><td>DAPG (sp)</td><td>3</td><td>44 (40–∞)</td><td>4.89</td><td>45</td><td>0</td><td>42</td>" in html
 
 
 def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):

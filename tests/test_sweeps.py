@@ -62,16 +62,20 @@ def test_resume_skips_a_finished_run_and_extends_a_shorter_one(tmp_path, monkeyp
     first = fresh.run()
     saved = (run / "summary.json").read_text()
     metrics = (run / "metrics" / "scalars" / "env_steps.csv").read_text()
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("an env was built: work was done")
+
+    monkeypatch.setattr(experiment_module, "make_env", no_work)  # a finished run returns its summary, no env built
     again = Experiment(OmegaConf.to_object(composed(*TINY, "threads=2", "resume=true")), run)
     assert again.run() == first
     assert (run / "summary.json").read_text() == saved
     assert (run / "metrics" / "scalars" / "env_steps.csv").read_text() == metrics
+    assert json.loads((run / "config.json").read_text())["threads"] == 1  # its record untouched
+    monkeypatch.undo()
     longer = Experiment(OmegaConf.to_object(composed(*TINY, "iterations=2", "resume=true")), run).run()
     assert longer["iterations"] == 2 and longer["env_steps"] == 2 * 2 * 200
-    def no_work(*args, **kwargs):
-        raise AssertionError("an env was built before the config was checked")
-
-    monkeypatch.setattr(experiment_module, "make_env", no_work)
+    monkeypatch.setattr(experiment_module, "make_env", no_work)  # refused before any env is built
     with pytest.raises(RunRefused, match="config differs from the saved one in: seed"):
         Experiment(OmegaConf.to_object(composed(*TINY, "iterations=3", "resume=true", "seed=1")), run)
     with pytest.raises(ValueError, match="resume=true with iterations=1, but the run in .* is at iteration 2 "
@@ -117,6 +121,7 @@ def test_joblib_sweep_keeps_the_others_results_when_a_job_fails_and_a_rerun_skip
         assert f"env_steps=400 wall_time_s={s['wall_time_s']}" in again.stdout
     refused = sweep("task=door", "algo=npg", "seed=0", "resume=false", *BUDGET, sweep_dir=tmp_path)
     assert refused.returncode != 0 and "already holds checkpoints: pass resume=true" in refused.stderr
+    assert [(d / "summary.json").read_text() for d in done] == saved  # the refused job's run as it was
     assert not (done[0] / "error.txt").exists()  # the finished run in that folder is not marked failed
     (done[0] / "error.txt").write_text("an earlier failure of this run\n")
     again_refused = sweep("task=door", "algo=npg", "seed=0", "resume=false", *BUDGET, sweep_dir=tmp_path)
