@@ -11,10 +11,11 @@ Each step's output carries, besides observation/reward/done flags:
 ``goal_achieved`` (goal holds at this step), ``goal_steps`` (running count in
 this episode), ``success`` (goal_steps above the task's threshold: the released
 code's ``evaluate_success`` read at any step), ``step_count``,
-``invalid_action`` (the action had a NaN/inf: the zero action applied, i.e. each
-actuator at the middle of its range, and the episode truncated) and ``unstable`` (MuJoCo warned of a diverging state or the
-state went non-finite: episode truncated). Finished simulations are reset by
-TorchRL's partial reset with fresh randomisation from their own generators.
+``invalid_action`` (the action had a NaN/inf: the zero action applied, i.e.
+each actuator at the middle of its range, and the episode truncated) and
+``unstable`` (MuJoCo warned of a diverging state or the state went non-finite:
+episode truncated). Finished simulations are reset by TorchRL's partial reset
+with fresh randomisation from their own generators.
 """
 
 from typing import Optional
