@@ -146,7 +146,7 @@ def _read_summary(path: Path) -> tuple[Optional[dict], Optional[str]]:
     n = summary.get("iterations_to_90", "missing")
     if n is not None and not _is_count(n):
         bad.append("iterations_to_90")
-    n_eval = summary.get("iterations_to_90_eval")  # absent in no summary dexrl wrote, but optional here
+    n_eval = summary.get("iterations_to_90_eval")  # every summary dexrl writes has it; optional here
     if n_eval is not None and not _is_count(n_eval):
         bad.append("iterations_to_90_eval")
     if bad:
