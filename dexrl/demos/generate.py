@@ -46,12 +46,10 @@ class GenerateResult:
 
 def initial_states(env) -> list[dict]:
     """Each simulation's current state as an init_state_dict: qpos, qvel and the task's state keys."""
-    model = env.batch.model
     qpos, qvel = np.array(env._sim.qpos, np.float64), np.array(env._sim.qvel, np.float64)
     fields = {}
     for key, (field, name) in env.task.state_fields.items():
-        index = model.body(name).id if field.startswith("body") else model.site(name).id
-        fields[key] = np.array(env._fields[field][:, index], np.float64)
+        fields[key] = np.array(env._fields[field][:, env.task.element(field, name)], np.float64)
     return [{"qpos": qpos[i], "qvel": qvel[i], **{k: v[i] for k, v in fields.items()}} for i in range(env.num_envs)]
 
 

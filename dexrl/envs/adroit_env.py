@@ -177,16 +177,16 @@ class AdroitEnv(EnvBase):
         values = {}
         for key, (field, name) in task.state_fields.items():
             if key in fields:
-                index = model.body(name).id if field.startswith("body") else model.site(name).id
-                values[field, index] = self._state_value(key, fields[key], getattr(model, field).shape[1:])
+                shape = getattr(model, field).shape[1:]
+                values[field, task.element(field, name)] = self._state_value(key, fields[key], shape)
         self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._sim.qpos[:] = qpos
         self._sim.qvel[:] = qvel
         for (field, index), value in values.items():
             self._fields[field][:, index] = value
-        warnings = self.batch.warning[:, _DIVERGENCE, 1].sum(1)
+        warnings = self._divergence_warnings()
         self.batch.forward()
-        diverged = np.flatnonzero(self.batch.warning[:, _DIVERGENCE, 1].sum(1) > warnings)
+        diverged = np.flatnonzero(self._divergence_warnings() > warnings)
         if len(diverged):
             raise ValueError(f"{self.task_name}: MuJoCo cannot simulate the recorded state of simulation(s) "
                              f"{diverged.tolist()} (it warned of a diverging state and reset them)")
@@ -217,14 +217,18 @@ class AdroitEnv(EnvBase):
         if invalid.any():
             a = np.where(invalid[:, None], 0.0, a)
         self._ctrl[:] = self._act_mid + np.clip(a, -1.0, 1.0) * self._act_rng
-        warnings = self.batch.warning[:, _DIVERGENCE, 1].sum(1)
+        warnings = self._divergence_warnings()
         time = self._time.copy()
         self.batch.step(nstep=FRAME_SKIP)
         # MuJoCo resets a diverged simulation itself (its time restarts) and counts a warning
-        unstable = (self.batch.warning[:, _DIVERGENCE, 1].sum(1) > warnings) | (self._time < time)
+        unstable = (self._divergence_warnings() > warnings) | (self._time < time)
         unstable |= ~(np.isfinite(self._sim.qpos).all(1) & np.isfinite(self._sim.qvel).all(1))
         self.step_count += 1
         return self._output(invalid, unstable)
+
+    def _divergence_warnings(self) -> np.ndarray:
+        """Each simulation's count of MuJoCo's diverging-state warnings so far."""
+        return self.batch.warning[:, _DIVERGENCE, 1].sum(1)
 
     def _output(self, invalid: np.ndarray, unstable: np.ndarray, stepped: bool = True) -> TensorDictBase:
         """The step's TensorDict; after a reset (stepped=False) nothing is counted or done."""

@@ -62,11 +62,14 @@ class Task:
     def site(self, name: str) -> int:
         return self.model.site(name).id
 
+    def element(self, field: str, name: str) -> int:
+        """The row of body or site `name` in a model field (body_* or site_*)."""
+        return self.body(name) if field.startswith("body") else self.site(name)
+
     def randomise(self, fields: dict[str, np.ndarray], ids: np.ndarray, u: np.ndarray) -> None:
         """Write this reset's draws u (len(ids), n) into the per-simulation model fields."""
         for k, (field, obj, comp, lo, hi) in enumerate(self.randomisation):
-            index = self.body(obj) if field.startswith("body") else self.site(obj)
-            fields[field][ids, index, comp] = lo + (hi - lo) * u[:, k]
+            fields[field][ids, self.element(field, obj), comp] = lo + (hi - lo) * u[:, k]
 
     def observe(self, sim: SimArrays) -> np.ndarray:
         raise NotImplementedError
