@@ -14,6 +14,7 @@ from hydra.types import RunMode
 from omegaconf import MISSING, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from .._errors import first_line
 from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig,
                       demos_read, run_name)
 from ..experiment import RunRefused
@@ -83,7 +84,7 @@ def friendly_errors(prog: str):
             try:
                 return fn(*args, **kwargs)
             except Exception as e:
-                message = e.args[0] if isinstance(e, KeyError) and e.args else (str(e).splitlines() or [""])[0]
+                message = str(e.args[0]) if isinstance(e, KeyError) and e.args else first_line(e)
                 message = message or type(e).__name__
                 if failure is not None:
                     if not isinstance(e, RunRefused):

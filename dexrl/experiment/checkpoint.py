@@ -6,6 +6,8 @@ from typing import IO, Callable, Optional
 
 import torch
 
+from .._errors import first_line
+
 KEEP = 2  # the newest checkpoints kept; older ones are removed
 
 
@@ -56,5 +58,4 @@ def load_checkpoint(path: Path) -> dict:
         older = [p for p in sorted(path.parent.glob("iter_*.pt")) if p.name < path.name]
         fix = (f"remove it to resume from the one before, {older[-1]}" if older else
                "remove it (and resume=true starts the run afresh), or choose another run folder")
-        reason = (str(e).splitlines() or [type(e).__name__])[0]
-        raise ValueError(f"checkpoint {path} cannot be read ({reason}): {fix}") from None
+        raise ValueError(f"checkpoint {path} cannot be read ({first_line(e)}): {fix}") from None

@@ -30,6 +30,7 @@ from typing import IO, Optional
 import torch
 from tqdm import tqdm
 
+from .._errors import first_line
 from ..algorithms import algorithm_checks, build_agent
 from ..collectors import EpisodeSampler, EpisodeStats, episode_stats
 from ..demos import HDF5_SUFFIXES, load_demos
@@ -209,7 +210,7 @@ class Experiment:
             saved = json.loads(config_file.read_text())
         except (OSError, ValueError) as e:
             raise RunRefused(f"resume=true in {self.run_dir}, but its config {config_file} cannot be read "
-                             f"({(str(e).splitlines() or [type(e).__name__])[0]}): the run's own record of its "
+                             f"({first_line(e)}): the run's own record of its "
                              "settings is needed to continue it; the composed config is also in .hydra/config.yaml "
                              "there") from None
         if not isinstance(saved, dict):

@@ -6,6 +6,7 @@ from pathlib import Path
 import torch
 from tensordict.nn import TensorDictModule
 
+from .._errors import first_line
 from .deterministic_mlp import DeterministicMLP
 from .gaussian_mlp import GaussianMLP, check_sizes, make_actor
 from .mjrl import load_mjrl_policy
@@ -45,7 +46,7 @@ def policy_from_record(record: dict, path="policy") -> Policy:
     try:
         net.load_state_dict(record["state_dict"])
     except RuntimeError as e:  # torch lists the missing, unexpected and mis-sized tensors
-        raise ValueError(f"policy file {path}: its weights do not fit its sizes: {str(e).splitlines()[0]}") from None
+        raise ValueError(f"policy file {path}: its weights do not fit its sizes: {first_line(e)}") from None
     return net
 
 

@@ -4,9 +4,10 @@ from pathlib import Path
 
 import yaml
 
+from .._errors import first_line
 from .evaluations import EPISODES, Evaluation, read_evaluation
 from .grid import GRID_CSV
-from .runs import FAILURE_FILE, Run, Skipped, _first_line, flag_repeated_seeds, label_variants, read_run
+from .runs import FAILURE_FILE, Run, Skipped, flag_repeated_seeds, label_variants, read_run
 
 RUN_FILES = ("config.json", "summary.json", FAILURE_FILE)
 
@@ -42,7 +43,7 @@ def discover(dirs: list[Path]) -> tuple[list[Run], list[Evaluation], list[Skippe
             try:
                 found = read_run(path) if kind == "run" else read_evaluation(path)
             except Exception as e:  # a malformation no check above foresaw: listed, never fatal
-                found = Skipped(path, f"unreadable ({type(e).__name__}: {_first_line(e)})")
+                found = Skipped(path, f"unreadable ({type(e).__name__}: {first_line(e)})")
             {Run: runs, Evaluation: evaluations, Skipped: skipped}[type(found)].append(found)
         elif not kind:
             pending[:0] = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith("."))

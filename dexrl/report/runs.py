@@ -17,6 +17,7 @@ from typing import Optional, Union
 
 import yaml
 
+from .._errors import first_line
 from ..config import algo_run_settings, completed_algo, recorded_demos_name
 from .scalars import read_scalars
 
@@ -127,10 +128,6 @@ def _get(tree: dict, dotted: str):
     return tree
 
 
-def _first_line(error: Exception) -> str:
-    return (str(error).splitlines() or [type(error).__name__])[0]
-
-
 def _read_summary(path: Path) -> tuple[Optional[dict], Optional[str]]:
     """(summary, None), (None, None) if there is none yet, or (None, why it is unusable)."""
     file = path / "summary.json"
@@ -139,7 +136,7 @@ def _read_summary(path: Path) -> tuple[Optional[dict], Optional[str]]:
     try:
         summary = json.loads(file.read_text())
     except (OSError, ValueError) as e:
-        return None, f"summary.json is not valid JSON ({_first_line(e)})"
+        return None, f"summary.json is not valid JSON ({first_line(e)})"
     if not isinstance(summary, dict):
         return None, "summary.json is not a JSON object"
     bad = [k for k in SUMMARY_NUMBERS if not _is_count(summary.get(k))]
@@ -175,7 +172,7 @@ def _read_config(path: Path) -> tuple[Optional[dict], str]:
             text = file.read_text()
             config = json.loads(text) if name.endswith(".json") else yaml.safe_load(text)
         except (OSError, ValueError, yaml.YAMLError) as e:
-            problems.append(f"{name} is unreadable ({_first_line(e)})")
+            problems.append(f"{name} is unreadable ({first_line(e)})")
             continue
         if isinstance(config, dict):
             return config, ""
