@@ -347,7 +347,9 @@ def test_unstable_simulation_is_flagged_and_reset():
     td["action"] = torch.zeros(2, 26)
     out, td = env.step_and_maybe_reset(td)
     assert out["next", "unstable"][:, 0].tolist() == [True, False]
-    assert out["next", "truncated"][:, 0].tolist() == [True, False]
+    # terminated, not truncated: the next observation is MuJoCo's restart, which no learner may bootstrap from
+    assert out["next", "terminated"][:, 0].tolist() == [True, False]
+    assert out["next", "done"][:, 0].tolist() == [True, False] and not out["next", "truncated"].any()
     assert td["step_count"][:, 0].tolist() == [0, 1]
     assert np.isfinite(env._sim.qpos).all()
 

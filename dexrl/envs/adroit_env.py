@@ -237,9 +237,11 @@ class AdroitEnv(EnvBase):
         out = {"observation": torch.from_numpy(self.task.observe(self._sim).astype(np.float32))}
         if stepped:
             outcome = self.task.evaluate(self._sim)
-            goal, terminated = outcome.goal, outcome.dropped
+            goal = outcome.goal
             self.goal_steps += goal
-            truncated = (self.step_count >= self.task.horizon) | invalid | unstable
+            # MuJoCo restarted an unstable simulation: its next observation is no successor, nothing to bootstrap
+            terminated = outcome.dropped | unstable
+            truncated = (self.step_count >= self.task.horizon) | invalid
             reward = outcome.shaped_reward if self.reward_type == "shaped" else goal.astype(np.float64)
             out["reward"] = col(reward.astype(np.float32))
         else:
