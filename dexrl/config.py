@@ -163,6 +163,11 @@ class PolicyGradientConfig:
         """BC pretraining or the demo term of eq. 6 read demonstrations."""
         return self.bc_epochs > 0 or (self.rl and self.lam0 > 0)
 
+    @staticmethod
+    def settings_before(algo: dict) -> dict:
+        """The values that runs saved before a setting existed had, where they are not its default."""
+        return {}
+
 
 @dataclass
 class DDPGConfig:
@@ -186,9 +191,10 @@ class DDPGConfig:
     batch_size: int = 64
     buffer_size: int = 1_000_000  # agent transitions kept (the demos come on top)
     update_to_data: float = 1.0  # gradient steps per env step collected
-    noise: str = "ou"  # ou: Ornstein-Uhlenbeck (torchrl's, dt 0.01) | gaussian: independent per step
+    noise: str = "ou"  # ou: Ornstein-Uhlenbeck | gaussian: independent per step
     noise_sigma: float = 0.2
     ou_theta: float = 0.15
+    ou_dt: float = 0.01  # the OU process's time step (torchrl's and OpenAI baselines'); 1: one unit per env step
     actor_l2: float = 0.0  # L2 term actor_l2 / 2 * |θ|², as Adam weight decay
     critic_l2: float = 1e-2
     # DDPGfD's parts
@@ -198,12 +204,18 @@ class DDPGConfig:
     per_beta: float = 0.4  # fixed for the whole run (Schaul et al. anneal it to 1)
     per_eps: float = 1e-6
     demo_bonus: float = 1.0
+    per_weights: str = "mean"  # mean: mean(w·loss) (Schaul et al.); normalised: Σ w·loss / Σ w (torchrl's reduction)
     n_step: int = 1  # > 1: a critic term on n-step targets, weighted nstep_weight
     nstep_weight: float = 0.0
     pretrain_steps: int = 0  # gradient steps on the demos alone before interaction
 
     def reads_demos(self) -> bool:
         return self.demos_in_buffer
+
+    @staticmethod
+    def settings_before(algo: dict) -> dict:
+        """The values that runs saved before a setting existed had, where they are not its default."""
+        return {"per_weights": "normalised"} if algo.get("prioritized") else {}
 
 
 ALGO_CONFIGS = (PolicyGradientConfig, DDPGConfig)  # the algorithm families
@@ -213,7 +225,7 @@ def saved_algo_config(algo: dict):
     """The typed config of a saved run's algo section (config.json): the family whose fields it holds."""
     for cls in ALGO_CONFIGS:
         if set(algo) <= {f.name for f in fields(cls)}:
-            return cls(**algo)
+            return cls(**{**cls.settings_before(algo), **algo})
     raise ValueError(f"saved algo config {algo.get('name')!r} fits no algorithm family")
 
 

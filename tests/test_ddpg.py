@@ -11,15 +11,17 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from shared_data import DOOR_DEMOS, needs_shared
 from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import Actor, ValueOperator
 
 from dexrl.baselines import DDPGfDLoss, ReplayMemory, episode_transitions
 from dexrl.baselines.critic import QCritic
+from dexrl.baselines.ddpg import exploration
 from dexrl.baselines.replay import TorchPrioritizedSampler
 from dexrl.baselines.segment_tree import MinTree, SumTree
 from dexrl.cli._hydra import CONF_DIR, register_configs
 from dexrl.cli.eval import run_eval
-from dexrl.config import DDPGConfig, EvalConfig, TaskConfig
+from dexrl.config import DDPGConfig, EvalConfig, TaskConfig, completed_algo
 from dexrl.experiment import Experiment
 from dexrl.experiment.experiment import validate
 from dexrl.policies import DeterministicMLP, load_policy, policy_actor
@@ -62,8 +64,39 @@ def test_bad_ddpg_values_are_refused_before_work():
         validate(composed("algo=ddpgfd", "algo.n_step=1"))
     with pytest.raises(ValueError, match="algo.pretrain_steps must be >= 0, and 0 unless algo.demos_in_buffer"):
         validate(composed("algo=ddpg", "algo.pretrain_steps=10"))
+    with pytest.raises(ValueError, match="algo.ou_dt must be > 0, got 0.0"):
+        validate(composed("algo=ddpg", "algo.ou_dt=0"))
+    with pytest.raises(ValueError, match="algo.per_weights must be mean or normalised, got 'sum'"):
+        validate(composed("algo=ddpgfd", "algo.per_weights=sum"))
     with pytest.raises(Exception, match="taau"):
         composed("algo=ddpg", "algo.taau=0.1")
+
+
+@pytest.mark.parametrize("dt", [0.01, 1.0])
+def test_ou_noise_steps_with_its_time_step(dt):
+    """x_{t+1} = x_t + θ (0 - x_t) dt + σ √dt N(0, 1), x_0 = 0 at an episode's start: the first two
+    steps' noise has std σ √dt and σ √dt √(1 + (1 - θ dt)²); σ 0.2, θ 0.15, 4000 action dims."""
+    cfg = DDPGConfig(noise="ou", noise_sigma=0.2, ou_theta=0.15, ou_dt=dt)
+    noise = exploration(cfg, 4000)
+    torch.manual_seed(0)
+    td = TensorDict(action=torch.zeros(1, 4000), step_count=torch.zeros(1, 1, dtype=torch.int64), batch_size=[1])
+    with set_exploration_type(ExplorationType.RANDOM):
+        first = noise(td.clone())
+        again = td.clone().update(first.exclude("action"))
+        again["step_count"] += 1
+        second = noise(again)
+    expected = 0.2 * dt ** 0.5
+    assert first["action"].std().item() == pytest.approx(expected, rel=0.05)
+    assert second["action"].std().item() == pytest.approx(expected * (1 + (1 - 0.15 * dt) ** 2) ** 0.5, rel=0.05)
+
+
+def test_runs_saved_before_per_weights_existed_had_torchrls_reduction():
+    """A saved DDPGfD config without per_weights ran Σ w·loss / Σ w; a plain DDPG run has no weights."""
+    saved = {k: v for k, v in json.loads(json.dumps(DDPGConfig(prioritized=True).__dict__)).items()
+             if k != "per_weights"}
+    assert completed_algo(saved)["per_weights"] == "normalised"
+    assert completed_algo({**saved, "prioritized": False})["per_weights"] == "mean"
+    assert completed_algo({**saved, "per_weights": "mean"})["per_weights"] == "mean"
     with pytest.raises(ValueError, match="algo.step_size must be > 0, got -1.0"):  # the NPG family's own checks
         validate(composed("algo=dapg", "algo.step_size=-1"))
 
@@ -111,9 +144,15 @@ def constant_critic_loss(q: float, gamma: float, **kw) -> DDPGfDLoss:
                       ValueOperator(critic, in_keys=["observation", "action"]), gamma=gamma, **kw)
 
 
-def test_loss_targets_weights_and_td_errors_by_hand():
-    """Q = 1, gamma 0.5. 1-step targets r + 0.5 (1 - term) Q: [1.5, 2]; n-step R + 0.5^k (1 - term) Q."""
-    loss = constant_critic_loss(1.0, 0.5, nstep_weight=2.0)
+@pytest.mark.parametrize("weights_mean", [True, False])
+def test_loss_targets_weights_and_td_errors_by_hand(weights_mean):
+    """Q = 1, gamma 0.5. 1-step targets r + 0.5 (1 - term) Q: [1.5, 2]; n-step R + 0.5^k (1 - term) Q.
+
+    Importance weights [1, 0.5]: Schaul et al.'s mean(w · loss) divides by the batch size, 2;
+    torchrl's normalised reduction by Σ w = 1.5.
+    """
+    loss = constant_critic_loss(1.0, 0.5, nstep_weight=2.0, weights_mean=weights_mean)
+    divisor = 2.0 if weights_mean else 1.5
     f, t = False, True
     batch = TensorDict(
         observation=torch.zeros(2, 1), action=torch.zeros(2, 1), priority_weight=torch.tensor([1.0, 0.5]),
@@ -125,11 +164,11 @@ def test_loss_targets_weights_and_td_errors_by_hand():
         batch_size=[2])
     out = loss(batch)
     assert out["td_error"].tolist() == [0.25, 1.0]  # (1 - 1.5)², (1 - 2)²: the priorities' δ²
-    assert out["loss_value"].item() == pytest.approx((1.0 * 0.25 + 0.5 * 1.0) / 1.5)  # importance-weighted mean
+    assert out["loss_value"].item() == pytest.approx((1.0 * 0.25 + 0.5 * 1.0) / divisor)
     # n-step targets 3 + 0.25 = 3.25 and 1 + 0.125 = 1.125
-    nstep = (1.0 * (1 - 3.25) ** 2 + 0.5 * (1 - 1.125) ** 2) / 1.5
+    nstep = (1.0 * (1 - 3.25) ** 2 + 0.5 * (1 - 1.125) ** 2) / divisor
     assert out["loss_value_nstep"].item() == pytest.approx(2.0 * nstep)
-    assert out["loss_actor"].item() == pytest.approx(-1.0)
+    assert out["loss_actor"].item() == pytest.approx(-(1.0 + 0.5) / divisor)  # -Q = -1 at each sample
 
 
 def test_each_loss_term_sends_gradients_only_to_its_own_network():

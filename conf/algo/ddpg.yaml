@@ -14,4 +14,5 @@ update_to_data: 1.0   # gradient steps per env step collected, made after each r
 noise: ou             # ou | gaussian
 noise_sigma: 0.2
 ou_theta: 0.15
+ou_dt: 0.01           # the OU process's time step (torchrl's, OpenAI baselines'); 1: one unit per env step
 critic_l2: 1.0e-2

@@ -34,6 +34,7 @@ from .replay import ReplayMemory
 from .transitions import episode_transitions
 
 NOISES = ("ou", "gaussian")
+PER_WEIGHTS = ("mean", "normalised")
 LOGGED = ("loss_actor", "loss_value", "loss_value_nstep", "loss_l2_actor", "loss_l2_value")
 
 
@@ -45,7 +46,8 @@ def exploration(cfg: DDPGConfig, act_dim: int) -> TensorDictModule:
     # the OU process restarts where an episode starts (the env's step_count is 0)
     is_init = TensorDictModule(lambda step_count: step_count == 0, in_keys=["step_count"], out_keys=["is_init"])
     return TensorDictSequential(is_init, OrnsteinUhlenbeckProcessModule(spec, eps_init=1.0, eps_end=1.0,
-                                                                        theta=cfg.ou_theta, sigma=cfg.noise_sigma))
+                                                                        theta=cfg.ou_theta, sigma=cfg.noise_sigma,
+                                                                        dt=cfg.ou_dt))
 
 
 class DDPGAgent:
@@ -66,6 +68,8 @@ class DDPGAgent:
             (cfg.noise in NOISES, "algo.noise", " or ".join(NOISES), cfg.noise),
             (cfg.noise_sigma >= 0 and cfg.ou_theta >= 0, "algo.noise_sigma/ou_theta", ">= 0",
              (cfg.noise_sigma, cfg.ou_theta)),
+            (cfg.ou_dt > 0, "algo.ou_dt", "> 0", cfg.ou_dt),
+            (cfg.per_weights in PER_WEIGHTS, "algo.per_weights", " or ".join(PER_WEIGHTS), cfg.per_weights),
             (cfg.actor_l2 >= 0 and cfg.critic_l2 >= 0, "algo.actor_l2/critic_l2", ">= 0", (cfg.actor_l2, cfg.critic_l2)),
             (cfg.per_alpha >= 0 and 0 <= cfg.per_beta <= 1, "algo.per_alpha/per_beta",
              "per_alpha >= 0, per_beta in [0, 1]", (cfg.per_alpha, cfg.per_beta)),
@@ -91,7 +95,7 @@ class DDPGAgent:
         self.actor = TensorDictSequential(deterministic, exploration(cfg, act_dim))
         self.loss = DDPGfDLoss(deterministic, ValueOperator(self.critic, in_keys=["observation", "action"]),
                                gamma=cfg.gamma, nstep_weight=cfg.nstep_weight, actor_l2=cfg.actor_l2,
-                               critic_l2=cfg.critic_l2)
+                               critic_l2=cfg.critic_l2, weights_mean=cfg.per_weights == "mean")
         self.target_update = SoftUpdate(self.loss, tau=cfg.tau)
         self.actor_optimizer = torch.optim.Adam(self.policy.parameters(), lr=cfg.actor_lr)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr)

@@ -8,8 +8,11 @@ Terms, each sent to one network only:
   loss_l2_actor      actor_l2 / 2 × Σ θ_actor²  (= Adam weight decay actor_l2)  -> actor
   loss_l2_value      critic_l2 / 2 × Σ θ_critic²                                -> critic
 Targets come from the target networks (delay_actor and delay_value), which
-SoftUpdate moves. A batch from the prioritized memory carries "priority_weight",
-which DDPGLoss applies to its terms and this loss to the n-step term.
+SoftUpdate moves. A batch from the prioritized memory carries "priority_weight"
+w = (p / p_min)^-β, which weights the actor and both critic terms: by default as
+Schaul et al.'s mean(w · loss), so that a batch of high-priority samples counts
+less as a whole; with weights_mean=False as torchrl's reduction Σ w · loss / Σ w,
+which keeps only their relative sizes within the batch.
 "td_error" is the per-sample squared 1-step TD error, for the priorities.
 With nstep_weight = 0 and no L2 this is plain DDPG.
 """
@@ -23,10 +26,11 @@ __all__ = ["DDPGfDLoss"]
 
 class DDPGfDLoss(DDPGLoss):
     def __init__(self, actor_network, value_network, *, gamma: float, nstep_weight: float = 0.0,
-                 actor_l2: float = 0.0, critic_l2: float = 0.0):
+                 actor_l2: float = 0.0, critic_l2: float = 0.0, weights_mean: bool = True):
         super().__init__(actor_network, value_network, delay_actor=True, delay_value=True)
         self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.nstep_weight, self.actor_l2, self.critic_l2 = nstep_weight, actor_l2, critic_l2
+        self.weights_mean = weights_mean
 
     @staticmethod
     def _nstep_view(batch: TensorDictBase) -> TensorDict:
@@ -46,6 +50,11 @@ class DDPGfDLoss(DDPGLoss):
         zero = torch.zeros(())
         out["loss_value_nstep"] = (self.nstep_weight * self.loss_value(self._nstep_view(batch))[0]
                                    if self.nstep_weight > 0 else zero)
+        if self.weights_mean and "priority_weight" in batch.keys():
+            # torchrl's Σ w·loss / Σ w times mean(w) is mean(w·loss)
+            scale = batch["priority_weight"].mean()
+            for key in ("loss_actor", "loss_value", "loss_value_nstep"):
+                out[key] = out[key] * scale
         out["loss_l2_actor"] = self._l2(self.actor_network_params, self.actor_l2) if self.actor_l2 > 0 else zero
         out["loss_l2_value"] = self._l2(self.value_network_params, self.critic_l2) if self.critic_l2 > 0 else zero
         return out
