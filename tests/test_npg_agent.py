@@ -125,3 +125,41 @@ def test_bc_candidates_keeps_the_clone_whose_rollouts_score_best():
     several = PolicyGradientAgent(PolicyGradientConfig(bc_epochs=1, bc_candidates=2), env, demos)
     with pytest.raises(ValueError, match="algo.bc_candidates=2 needs rollouts"):
         several.pretrain()
+
+
+@needs_shared
+@pytest.mark.parametrize("cg_stop", ["absolute", "relative"])
+def test_the_absolute_cg_stop_sees_mjrls_gradient_scale(cg_stop):
+    """mjrl's DAPG: all_adv = 1e-2 [A / std(A), λ0 λ1^k 1], g = ∇ mean over RL and demo samples of
+    log π · all_adv. With cg_stop=absolute (its fixed r·r < 1e-10 test) NPG receives that gradient;
+    with the relative stop, DAPGLoss's own scale (sums over the RL samples' count), 1 / c times it."""
+    torch.manual_seed(0)
+    demos = load_demos(DOOR_DEMOS, "door")[:2]
+    env = make_env("door", num_envs=2, reward="shaped", seed=0, threads=1)
+    cfg = PolicyGradientConfig(bc_epochs=1, weighting="constant", lam0=0.01, cg_stop=cg_stop)
+    agent = PolicyGradientAgent(cfg, env, demos)
+    agent.pretrain()
+    batch = EpisodeSampler(env, agent.actor, 2).sample()
+    mask = batch["mask"]
+    with torch.no_grad():
+        advantage = agent.gae(batch.clone())["advantage"][mask][:, 0]
+    whitened = (advantage - advantage.mean()) / (advantage.std() + 1e-6)
+    rl, demo = batch[mask], agent.demos
+    all_adv = 1e-2 * torch.cat([whitened / (whitened.std(correction=0) + 1e-8),
+                                torch.full((demo.batch_size[0],), 0.01)])  # λ0 λ1^0
+    log_prob = torch.cat([agent.actor.get_dist(td.select("observation").clone()).log_prob(td["action"])
+                          for td in (rl, demo)])
+    params = list(agent.policy.parameters())
+    mjrl = torch.cat([g.flatten() for g in torch.autograd.grad((log_prob * all_adv).mean(), params)])
+    received = []
+    take_step = agent.optimizer.step
+
+    def step(objective, kl):
+        received.append(torch.cat([g.flatten() for g in torch.autograd.grad(objective, params, retain_graph=True)]))
+        return take_step(objective, kl)
+
+    agent.optimizer.step = step
+    agent.update(batch)
+    n_rl, n_demo = rl.batch_size[0], demo.batch_size[0]
+    scale = 1.0 if cg_stop == "absolute" else 1 / (1e-2 * n_rl / (n_rl + n_demo))
+    torch.testing.assert_close(received[0], mjrl * scale, rtol=1e-4, atol=1e-9)
