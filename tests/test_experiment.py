@@ -1,11 +1,13 @@
 """The training run end to end: configs compose, algorithms run, runs resume exactly."""
 
+import fcntl
 import json
 import os
 import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -312,6 +314,16 @@ def test_a_run_folder_that_another_run_holds_is_refused_before_any_work(tmp_path
     held.close()
     assert Experiment(composed("algo=npg", "iterations=1", *TINY), run).run()["iterations"] == 1
     claim_run_folder(run).close()  # a finished run lets go of its folder
+
+
+def test_a_run_folder_that_the_report_probes_for_an_instant_is_still_claimed(tmp_path):
+    """dexrl-report takes run.lock shared for an instant to see whether a trainer holds it: a run
+    starting then waits it out instead of refusing its folder."""
+    tmp_path.joinpath("run.lock").touch()
+    probe = open(tmp_path / "run.lock")
+    fcntl.flock(probe, fcntl.LOCK_SH)
+    threading.Timer(0.15, probe.close).start()
+    claim_run_folder(tmp_path).close()
 
 
 def test_iterations_to_90_counts_rl_iterations_only():

@@ -14,6 +14,8 @@ from dexrl.report import write_report
 from dexrl.report.curves import band, bands_by_task
 from dexrl.report.figures import method_colors
 from dexrl.report.grid import write_grid
+from dexrl.experiment.experiment import claim_run_folder
+from dexrl.report.html import _video
 from dexrl.report.runs import read_run
 
 REPO = Path(__file__).resolve().parents[1]
@@ -159,6 +161,36 @@ def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
         assert reason.split(" (")[0] in html
 
 
+def test_a_run_whose_trainer_is_gone_is_shown_as_interrupted(tmp_path):
+    """No summary yet: in progress while a process holds its run.lock, interrupted once none does (the
+    OS lets go of it when the trainer dies, even on SIGKILL); without run.lock (older dexrl) it cannot tell."""
+    run = write_run(tmp_path / "runs", "door", "dapg", "sparse", 0, train=[0.1, 0.2], finished=False)
+    done = write_run(tmp_path / "runs", "door", "dapg", "sparse", 1, n=2, train=[0.5, 0.95])
+    claim_run_folder(done).close()
+    assert not read_run(run).interrupted and not read_run(done).interrupted
+    trainer = claim_run_folder(run)
+    assert not read_run(run).interrupted
+    trainer.close()
+    assert read_run(run).interrupted and not read_run(done).interrupted
+    write_report([tmp_path / "runs"], tmp_path / "out")
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert '<span class="in-progress">interrupted</span>' in html and "resume=true continues it" in html
+    assert "2 runs (1 finished, 0 in progress, 1 interrupted)" in html
+
+
+def test_videos_that_vanish_or_dangle_and_odd_yaml_values_do_not_stop_the_report(tmp_path):
+    run = write_run(tmp_path / "runs", "door", "dapg", "sparse", 0, n=2, train=[0.5, 0.95])
+    (run / "video_0.mp4").symlink_to(tmp_path / "nowhere.mp4")
+    (run / "config.json").unlink()  # the composed config only, with a value YAML reads as a date
+    (run / ".hydra").mkdir()
+    (run / ".hydra" / "config.yaml").write_text("task: {name: door, note: 2024-01-01}\nalgo: {name: dapg}\n"
+                                                "reward: {type: sparse}\nseed: 0\n")
+    result = write_report([tmp_path / "runs"], tmp_path / "out")
+    assert [r.videos for r in result.runs] == [[]] and not result.skipped
+    assert "2024-01-01" in (tmp_path / "out" / "report.html").read_text()
+    assert "nowhere.mp4 is unreadable (" in _video(tmp_path / "nowhere.mp4")  # removed after the folder was read
+
+
 def test_runs_with_malformed_values_are_skipped_with_the_reason(tmp_path):
     """Wrong types where the report needs numbers, names or mappings: each run skipped, the report written."""
     def malformed(seed, summary=(), config=()):
@@ -204,8 +236,15 @@ def test_curves_are_the_mean_and_spread_over_seeds(sweep):
     np.testing.assert_allclose(b.mean, [0.3, 2.0 / 3.0])
     np.testing.assert_allclose(b.low, [0.1, 0.2])
     np.testing.assert_allclose(b.high, [0.5, 0.95])
+    # seeds 0 and 1 at 40,000 and 80,000 env steps, seed 2 at 39,000 and 79,000 (0.1, 0.2): each seed
+    # interpolated onto the union of those points, within its own range
     by_steps = band(runs, "train/success_rate", "env_steps")
-    np.testing.assert_allclose(by_steps.x, [119000 / 3, 239000 / 3])
+    np.testing.assert_allclose(by_steps.x, [39000, 40000, 79000, 80000])
+    at_40k = (0.5, 0.3, 0.1 + 0.1 * 1000 / 40000)
+    at_79k = (0.5 + 0.45 * 39000 / 40000, 0.3 + 0.55 * 39000 / 40000, 0.2)
+    np.testing.assert_allclose(by_steps.mean, [0.1, np.mean(at_40k), np.mean(at_79k), 0.9])
+    np.testing.assert_allclose(by_steps.low, [0.1, min(at_40k), min(at_79k), 0.85])
+    np.testing.assert_allclose(by_steps.high, [0.1, max(at_40k), max(at_79k), 0.95])
     evals = band(runs, "eval/success_rate")  # seed 2 logged iteration 0 only
     np.testing.assert_allclose(evals.x, [0, 1, 2])
     np.testing.assert_allclose(evals.mean, [0.0, 0.4, 0.95])
@@ -352,7 +391,7 @@ def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):
     p = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", str(tmp_path)], cwd=REPO,
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.splitlines()[0] == "10 runs (9 finished, 1 in progress), 4 skipped, 1 evaluations"
+    assert p.stdout.splitlines()[0] == "10 runs (9 finished, 1 in progress, 0 interrupted), 4 skipped, 1 evaluations"
     assert p.stdout.splitlines()[-1] == str(tmp_path / "report.html")
     missing = subprocess.run([sys.executable, "-m", "dexrl.cli.report", "/nowhere/runs"], cwd=REPO,
                              capture_output=True, text=True, timeout=300)

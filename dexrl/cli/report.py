@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from ..report import write_report
+from ..report.runs import run_counts
 
 
 def main(argv=None) -> None:
@@ -21,8 +22,7 @@ def main(argv=None) -> None:
     if missing:
         parser.error(f"not a folder: {', '.join(missing)}")
     report = write_report(args.dirs, args.out)
-    finished = sum(r.finished for r in report.runs)
-    print(f"{len(report.runs)} runs ({finished} finished, {len(report.runs) - finished} in progress), "
+    print(f"{len(report.runs)} runs ({run_counts(report.runs)}), "
           f"{len(report.skipped)} skipped, {len(report.evaluations)} evaluations")
     for skipped in report.skipped:
         print(f"skipped {skipped.path}: {skipped.reason}", file=sys.stderr)

@@ -45,6 +45,7 @@ from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
 # threads: MuJoCo's results do not depend on it, and the update keeps the torch threads the run started with
+LOCK_ATTEMPTS = 5  # tries, 0.1 s apart, to lock a run folder before refusing it
 RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress", "threads"})
 NUMERIC_PACKAGES = ("mujoco", "torch", "torchrl", "tensordict", "numpy")  # what a run's numbers depend on
 
@@ -115,14 +116,16 @@ def claim_run_folder(run_dir: Path) -> IO:
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     lock = open(run_dir / "run.lock", "w")
-    try:
-        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        lock.close()
-        raise RunRefused(f"run folder {run_dir} is in use by another running dexrl process: wait for it, or "
-                         "choose another run folder (hydra.run.dir=...; in a sweep whose jobs share a folder, "
-                         "hydra.sweep.subdir=...)") from None
-    return lock
+    for _ in range(LOCK_ATTEMPTS):  # dexrl-report probes the lock for an instant: retry past that
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return lock
+        except BlockingIOError:
+            time.sleep(0.1)
+    lock.close()
+    raise RunRefused(f"run folder {run_dir} is in use by another running dexrl process: wait for it, or "
+                     "choose another run folder (hydra.run.dir=...; in a sweep whose jobs share a folder, "
+                     "hydra.sweep.subdir=...)")
 
 
 def package_versions() -> dict[str, str]:

@@ -10,7 +10,7 @@ from .runs import Run
 
 @dataclass
 class Band:
-    x: np.ndarray  # iterations, or the seeds' mean env steps at those iterations
+    x: np.ndarray  # iterations, or env steps
     mean: np.ndarray
     low: np.ndarray
     high: np.ndarray
@@ -23,27 +23,35 @@ class Band:
 
 
 def band(runs: list[Run], curve: str, x: str = "iterations") -> Optional[Band]:
-    """curve (e.g. "eval/success_rate") of runs against x ("iterations" or "env_steps"); None if none logged it."""
+    """curve (e.g. "eval/success_rate") of runs against x ("iterations" or "env_steps"); None if none logged it.
+
+    Against iterations, each point is over the seeds that logged that iteration. Seeds reach an iteration
+    after different env steps where episodes end early (a dropped pen), so against env steps each seed's
+    curve is interpolated onto the union of the seeds' env-step points, within its own range.
+    """
     if x not in ("iterations", "env_steps"):
         raise ValueError(f"x must be iterations or env_steps, got {x!r}")
-    values: dict[int, list[float]] = {}
-    steps: dict[int, list[float]] = {}
-    logged = running = 0
+    series = []  # per run: (x, value) arrays sorted by x
+    running = 0
     for run in runs:
         points = run.curves.get(curve, {})
-        logged += bool(points)
         running += bool(points) and not run.finished
-        for iteration, value in points.items():
-            if x == "env_steps" and iteration not in run.env_steps:
-                continue
-            values.setdefault(iteration, []).append(value)
-            steps.setdefault(iteration, []).append(run.env_steps.get(iteration, np.nan))
-    if not values:
+        if x == "env_steps":
+            points = {run.env_steps[i]: v for i, v in points.items() if i in run.env_steps}
+        if points:
+            xs = sorted(points)
+            series.append((np.asarray(xs, float), np.asarray([points[i] for i in xs], float)))
+    logged = sum(bool(run.curves.get(curve)) for run in runs)
+    if not series:
         return None
-    its = sorted(values)
-    xs = its if x == "iterations" else [float(np.mean(steps[i])) for i in its]
-    return Band(np.asarray(xs, float), np.array([np.mean(values[i]) for i in its]),
-                np.array([min(values[i]) for i in its]), np.array([max(values[i]) for i in its]), logged, running)
+    grid = np.unique(np.concatenate([xs for xs, _ in series]))
+    stacked = np.full((len(series), len(grid)), np.nan)
+    for row, (xs, ys) in zip(stacked, series):
+        inside = (grid >= xs[0]) & (grid <= xs[-1])
+        if x == "iterations":  # only the iterations a seed logged
+            inside &= np.isin(grid, xs)
+        row[inside] = np.interp(grid[inside], xs, ys)
+    return Band(grid, np.nanmean(stacked, 0), np.nanmin(stacked, 0), np.nanmax(stacked, 0), logged, running)
 
 
 def bands_by_task(runs: list[Run], curve: str, x: str) -> dict[str, dict[tuple, Band]]:

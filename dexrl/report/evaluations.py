@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Optional, Union
 
 from .grid import GRID_CSV, GRID_PNG, read_grid
-from .runs import Skipped
+from .runs import Skipped, videos_in
 
 EPISODES = "episodes.json"
 
@@ -39,7 +39,7 @@ def read_evaluation(path: Path) -> Union[Evaluation, Skipped]:
         except ValueError as e:
             warnings.append(str(e))
     heatmap = path / GRID_PNG if (path / GRID_PNG).is_file() else None
-    videos = sorted(path.glob("*.mp4"))
+    videos = videos_in(path)
     if result is None and not grid and not videos:
         return Skipped(path, "; ".join(warnings) or f"an evaluation folder without {EPISODES}, {GRID_CSV} or videos")
     return Evaluation(path, result, grid, heatmap, videos, warnings)

@@ -6,8 +6,9 @@ import time
 from html import escape
 from pathlib import Path
 
+from .._errors import first_line
 from .evaluations import Evaluation
-from .runs import Run, Skipped
+from .runs import Run, Skipped, run_counts
 from .table import Row, fmt, median, method_label, n_cell
 
 MAX_INLINE_VIDEO_BYTES = 20_000_000  # larger videos are linked, not inlined
@@ -33,9 +34,13 @@ def _image(path: Path, alt: str) -> str:
 
 
 def _video(path: Path) -> str:
-    if path.stat().st_size > MAX_INLINE_VIDEO_BYTES:
-        return f'<p><a href="{escape(path.resolve().as_uri())}">{escape(path.name)}</a> (too large to inline)</p>'
-    return (f'<figure><video controls loop muted src="{_data_uri(path, "video/mp4")}"></video>'
+    try:
+        if path.stat().st_size > MAX_INLINE_VIDEO_BYTES:
+            return f'<p><a href="{escape(path.resolve().as_uri())}">{escape(path.name)}</a> (too large to inline)</p>'
+        source = _data_uri(path, "video/mp4")
+    except OSError as e:  # removed or unreadable since the folder was read
+        return f'<div class="warning">{escape(path.name)} is unreadable ({escape(first_line(e))})</div>'
+    return (f'<figure><video controls loop muted src="{source}"></video>'
             f"<figcaption>{escape(path.name)}</figcaption></figure>")
 
 
@@ -67,10 +72,11 @@ def _table_one(rows: list[Row]) -> str:
 def _run_row(run: Run) -> list[str]:
     s = run.summary or {}
     status = ('<span class="finished">finished</span>' if run.finished else
-              f'<span class="in-progress">in progress</span> (last written {_when(run.updated)})')
+              f'<span class="in-progress">{"interrupted" if run.interrupted else "in progress"}</span> '
+              f'(last written {_when(run.updated)}{"; resume=true continues it" if run.interrupted else ""})')
     planned = run.iterations_planned
     n = "–" if not run.finished else fmt(float("inf") if s["iterations_to_90"] is None else s["iterations_to_90"])
-    config = escape(json.dumps(run.config, indent=1)) if run.config else "(no readable config)"
+    config = escape(json.dumps(run.config, indent=1, default=str)) if run.config else "(no readable config)"
     notes = "".join(f'<div class="warning">{escape(w)}</div>' for w in run.warnings)
     videos = "".join(_video(v) for v in run.videos)
     versions = s.get("versions")  # another mujoco release simulates differently: show what made the run
@@ -102,14 +108,15 @@ def _evaluation(ev: Evaluation) -> str:
 
 def page(dirs: list[Path], rows: list[Row], runs: list[Run], evaluations: list[Evaluation], skipped: list[Skipped],
          figures: dict[str, Path], table_files: list[str]) -> str:
-    finished = sum(r.finished for r in runs)
     out = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>dexrl report</title><style>{STYLE}</style>"
            "</head><body><h1>dexrl report</h1>",
-           f"<p>{len(runs)} runs ({finished} finished, {len(runs) - finished} in progress), {len(skipped)} skipped, "
+           f"<p>{len(runs)} runs ({run_counts(runs)}), {len(skipped)} skipped, "
            f"{len(evaluations)} evaluations; from {escape(', '.join(map(str, dirs)))}; written {_when(time.time())}.</p>",
            "<h2>Table I: iterations N to 90 % success</h2>",
            "<p>N: the first iteration whose sampled trajectories succeed at least 90 % of the time, median over the "
-           "finished seeds (min–max); ∞: never. Robot hours: N × trajectories × horizon × 0.01 s / 3600. Also as "
+           "finished seeds (min–max); ∞: never. Robot hours: N × trajectories × horizon × 0.01 s / 3600 (the "
+           "paper counts 2 s per trajectory on every task, pen's 100-step episodes too). In progress: runs without "
+           "their summary yet, interrupted ones included. Also as "
            + ", ".join(f'<a href="{escape(f)}">{escape(f)}</a>' for f in table_files) + ".</p>",
            _table_one(rows) if rows else "<p>No runs found.</p>"]
     if figures:

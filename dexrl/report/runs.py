@@ -2,6 +2,7 @@
 
     finished     summary.json, written when the run ends
     in progress  no summary.json yet, or one from before the run was resumed for more iterations: the metrics so far
+    interrupted  in progress, but no process holds its run.lock: killed or stopped (resume=true continues it)
     skipped      a broken summary.json, no readable config, a failed sweep job (error.txt), or a run
                  that never started (refused at start: only Hydra's files in its folder)
 
@@ -10,6 +11,7 @@ changes what they learn (say algo.step_size=0.1 and 0.2) are different
 methods: `label_variants` names each by those settings.
 """
 
+import fcntl
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +26,7 @@ from .scalars import read_scalars
 CURVES = ("train/success_rate", "train/return", "eval/success_rate", "eval/return")
 SUMMARY_NUMBERS = ("iterations", "trajectories_per_iter", "horizon")  # integers >= 0 the report needs
 FAILURE_FILE = "error.txt"  # what a failed sweep job leaves in its folder (dexrl.cli._hydra)
+LOCK_FILE = "run.lock"  # locked by the process that trains the run (dexrl.experiment's claim_run_folder)
 CONFIG_FILES = ("config.json", ".hydra/config.yaml")
 VARIANT_SECTIONS = ("task", "algo", "reward")  # a run's settings whose differences make another method
 CONFIG_SECTIONS = (*VARIANT_SECTIONS, "demos")  # mappings in every config dexrl writes
@@ -52,6 +55,7 @@ class Run:
     videos: list[Path] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     variant: str = ""  # "algo.step_size=0.2": how it differs from runs of the same method (label_variants)
+    interrupted: bool = False  # not finished, and no process trains it
 
     @property
     def finished(self) -> bool:
@@ -76,7 +80,8 @@ class Run:
                 values = completed_algo(values)
             for k, v in values.items():
                 flat[f"{section}.{k}"] = v
-        return {k: v if isinstance(v, str) else json.dumps(v) for k, v in flat.items() if k not in IDENTITY}
+        return {k: v if isinstance(v, str) else json.dumps(v, default=str) for k, v in flat.items()
+                if k not in IDENTITY}
 
     @property
     def iterations_done(self) -> int:
@@ -187,6 +192,25 @@ def _run_files(path: Path) -> list[Path]:
     return [f for f in files if f.is_file()]
 
 
+def _nobody_trains(path: Path) -> bool:
+    """True if no process holds the run's lock, which its trainer keeps until it exits (even on SIGKILL).
+
+    The probe takes a shared lock for an instant; a trainer starting then retries (claim_run_folder). A
+    folder without run.lock (written by an older dexrl) cannot tell: False.
+    """
+    try:
+        with open(path / LOCK_FILE) as lock:
+            fcntl.flock(lock, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:  # held (BlockingIOError), missing or unreadable
+        return False
+    return True
+
+
+def videos_in(path: Path, pattern: str = "*.mp4") -> list[Path]:
+    """The video files below path (pattern "**/*.mp4": at any depth), without dangling links."""
+    return sorted(p for p in path.glob(pattern) if p.is_file())
+
+
 def _updated(path: Path, files: list[Path]) -> float:
     return max((f.stat().st_mtime for f in files), default=path.stat().st_mtime)
 
@@ -230,7 +254,14 @@ def read_run(path: Path) -> Union[Run, Skipped]:
         warnings.append(f"env_steps.csv: {dropped} malformed line(s) ignored")
     demos = recorded_demos_name(config or {})
     return Run(path=path, **identity, demos=demos, config=config or {}, summary=summary, curves=curves,
-               env_steps=env_steps, updated=_updated(path, files), videos=sorted(path.rglob("*.mp4")), warnings=warnings)
+               env_steps=env_steps, updated=_updated(path, files), videos=videos_in(path, "**/*.mp4"),
+               warnings=warnings, interrupted=summary is None and _nobody_trains(path))
+
+
+def run_counts(runs: list[Run]) -> str:
+    """"9 finished, 1 in progress, 0 interrupted"."""
+    finished, interrupted = sum(r.finished for r in runs), sum(r.interrupted for r in runs)
+    return f"{finished} finished, {len(runs) - finished - interrupted} in progress, {interrupted} interrupted"
 
 
 def flag_repeated_seeds(runs: list[Run]) -> None:
