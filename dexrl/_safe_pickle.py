@@ -1,7 +1,11 @@
 """Restricted unpickling: load pickles whose globals come from an explicit allowlist.
 
 Nothing outside the allowlist is imported or called; any other global raises
-:class:`ForbiddenGlobalError`. Used by the hand_dapg demo and mjrl policy loaders.
+:class:`ForbiddenGlobalError`. Nor can a pickle alter what it may use: its BUILD
+instructions (state set on an object) reach only instances of the allowed classes
+(numpy arrays, the loaders' stand-ins), and a dtype only as a plain one (no fields
+or subarrays, whose offsets a crafted file could point anywhere in memory). Used
+by the hand_dapg demo and mjrl policy loaders.
 """
 
 from __future__ import annotations
@@ -42,8 +46,9 @@ class ForbiddenGlobalError(PickleLoadError):
     """The pickle references a global that is not on the allowlist."""
 
 
-class RestrictedUnpickler(pickle.Unpickler):
-    """Unpickler whose ``find_class`` only resolves names in ``allowed``.
+class RestrictedUnpickler(pickle._Unpickler):
+    """Unpickler whose ``find_class`` only resolves names in ``allowed``, and whose BUILD only sets the
+    state of allowed classes' instances (the pure-Python unpickler: the C one's BUILD cannot be checked).
 
     ``allowed`` maps ``(module, name)`` to the object to return; ``source`` names the
     data in error messages; ``persistent_load`` optionally handles persistent ids.
@@ -60,6 +65,7 @@ class RestrictedUnpickler(pickle.Unpickler):
     ) -> None:
         super().__init__(file, encoding=encoding)
         self._allowed = allowed
+        self._classes = tuple({v for v in allowed.values() if isinstance(v, type)})
         self._source = source
         if persistent_load is not None:
             self.persistent_load = persistent_load
@@ -72,6 +78,22 @@ class RestrictedUnpickler(pickle.Unpickler):
                 f"{self._source}: refusing to load global {module}.{name}; "
                 f"this loader only allows {_describe(self._allowed)}"
             ) from None
+
+
+    def load_build(self) -> None:
+        target = self.stack[-2]  # BUILD pops the state and sets it on the object below it
+        state = self.stack[-1]
+        if isinstance(target, np.dtype):
+            plain = isinstance(state, tuple) and len(state) >= 5 and state[2:5] == (None, None, None)
+            if not plain:
+                raise ForbiddenGlobalError(f"{self._source}: refusing a dtype with fields or subarrays")
+        elif not (self._classes and isinstance(target, self._classes)) or isinstance(target, type):
+            raise ForbiddenGlobalError(f"{self._source}: refusing to set the state of {type(target).__name__} "
+                                       f"{target!r:.60}: only instances of the allowed classes take state")
+        super().load_build()
+
+    dispatch = dict(pickle._Unpickler.dispatch)
+    dispatch[pickle.BUILD[0]] = load_build
 
 
 def _describe(allowed: Mapping[tuple[str, str], Any]) -> str:

@@ -126,6 +126,24 @@ def test_corrupt_hdf5_is_refused_naming_the_file(tmp_path):
         assert "\n" not in str(info.value)
 
 
+def test_a_dangling_link_or_an_unreadable_attribute_is_no_traceback(tmp_path, monkeypatch):
+    rng = np.random.default_rng(2)
+    demo = fake_demo(rng, 50)
+    path = save_demos(tmp_path / "linked.hdf5", [demo], "door")
+    with h5py.File(path, "a") as f:
+        f["episode_0/infos/elsewhere"] = h5py.SoftLink("/nowhere")
+    (back,) = load_demos(path, "door")  # the link is no state array: skipped
+    assert back["init_state_dict"].keys() == demo["init_state_dict"].keys()
+
+    def unreadable(self):
+        raise OSError("Can't synchronously read data (wrong B-tree signature)")
+
+    monkeypatch.setattr(h5py.AttributeManager, "items", unreadable)
+    for read in (lambda: load_demos(path, "door"), lambda: demo_file_attrs(path)):
+        with pytest.raises(ValueError, match=r"demo file .*linked\.hdf5 is damaged: Can't synchronously read data"):
+            read()
+
+
 def test_non_finite_demo_values_are_refused_naming_the_demo_and_step(tmp_path):
     rng = np.random.default_rng(3)
     demos = [fake_demo(rng, 50), fake_demo(rng, 40)]

@@ -82,6 +82,25 @@ def test_pickled_function_reference_is_refused(tmp_path):
         load_hand_dapg_demos(bad)
 
 
+def test_a_pickle_cannot_set_state_on_what_it_may_use(tmp_path):
+    """BUILD on an allowed function (here, to change its defaults for the rest of the process) is refused."""
+    from dexrl.policies import mjrl
+
+    bad = tmp_path / "build.pickle"
+    bad.write_bytes(b"ctorch._utils\n_rebuild_parameter\n(N}(S'__defaults__'\n(I1\nI2\nI3\ntutb.")
+    with pytest.raises(ValueError, match=r"build\.pickle.*refusing to set the state of function"):
+        load_mjrl_policy(bad)
+    assert mjrl._rebuild_parameter.__defaults__ is None
+
+
+def test_a_dtype_with_fields_is_refused(tmp_path):
+    """Structured dtypes carry field offsets that a crafted file could point anywhere; demos need none."""
+    bad = tmp_path / "fields.pickle"
+    bad.write_bytes(pickle.dumps([{"observations": np.zeros(3, dtype=[("a", "f8")])}], protocol=3))
+    with pytest.raises(ValueError, match=r"fields\.pickle.*refusing a dtype with fields or subarrays"):
+        load_hand_dapg_demos(bad)
+
+
 @pytest.mark.parametrize(
     "obj, match",
     [

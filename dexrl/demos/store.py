@@ -120,7 +120,10 @@ def demo_file_attrs(path) -> dict:
     """The file-level attributes (format, task, sizes, metadata) of an HDF5 demo file."""
     path = Path(path)
     with _open(path) as f:
-        return {k: _plain(v) for k, v in f.attrs.items()}
+        try:
+            return {k: _plain(v) for k, v in f.attrs.items()}
+        except (OSError, RuntimeError, KeyError, TypeError) as e:  # a damaged attribute
+            raise ValueError(f"demo file {path} is damaged: {_one_line(e)}") from None
 
 
 def read_hdf5_episodes(path, what: str = "demo file") -> list[dict]:
@@ -211,7 +214,8 @@ def _initial_state(g, t: int) -> dict[str, np.ndarray] | None:
             for key, item in grp.items():
                 if isinstance(item, h5py.Group):
                     nxt.append(item)
-                elif key not in state and item.dtype.kind in "biuf" and item.ndim >= 1 and len(item) in (1, t + 1):
+                elif (isinstance(item, h5py.Dataset) and key not in state and item.dtype.kind in "biuf"
+                      and item.ndim >= 1 and len(item) in (1, t + 1)):  # a dangling link is None
                     state[key] = np.asarray(item[0], np.float64)  # infos with T rows start after step 1: unusable
         groups = nxt
     return state if {"qpos", "qvel"} <= state.keys() else None
