@@ -163,6 +163,10 @@ class PolicyGradientConfig:
         """BC pretraining or the demo term of eq. 6 read demonstrations."""
         return self.bc_epochs > 0 or (self.rl and self.lam0 > 0)
 
+    def replays_demos(self) -> bool:
+        """BC and eq. 6 read the recorded pairs; nothing is replayed."""
+        return False
+
     @staticmethod
     def settings_before(algo: dict) -> dict:
         """The values that runs saved before a setting existed had, where they are not its default."""
@@ -210,6 +214,10 @@ class DDPGConfig:
     pretrain_steps: int = 0  # gradient steps on the demos alone before interaction
 
     def reads_demos(self) -> bool:
+        return self.demos_in_buffer
+
+    def replays_demos(self) -> bool:
+        """The demos' actions are replayed in the env (from their initial states) to fill the buffer."""
         return self.demos_in_buffer
 
     @staticmethod

@@ -22,6 +22,7 @@ from dexrl.baselines.segment_tree import MinTree, SumTree
 from dexrl.cli._hydra import CONF_DIR, register_configs
 from dexrl.cli.eval import run_eval
 from dexrl.config import DDPGConfig, EvalConfig, TaskConfig, completed_algo
+from dexrl.demos import load_demos, save_demos
 from dexrl.experiment import Experiment
 from dexrl.experiment.experiment import validate
 from dexrl.policies import DeterministicMLP, load_policy, policy_actor
@@ -70,6 +71,18 @@ def test_bad_ddpg_values_are_refused_before_work():
         validate(composed("algo=ddpgfd", "algo.per_weights=sum"))
     with pytest.raises(Exception, match="taau"):
         composed("algo=ddpg", "algo.taau=0.1")
+
+
+@needs_shared
+def test_ddpgfd_refuses_demos_without_initial_states_before_building_envs(tmp_path, monkeypatch):
+    """DDPGfD replays its demos from their recorded initial states: a file without them is refused by name."""
+    import dexrl.experiment.experiment as experiment
+
+    demos = [{k: v for k, v in d.items() if k != "init_state_dict"} for d in load_demos(DOOR_DEMOS, "door")[:2]]
+    path = save_demos(tmp_path / "stateless.hdf5", demos, "door")
+    monkeypatch.setattr(experiment, "make_env", lambda *a, **k: pytest.fail("an env was built"))
+    with pytest.raises(ValueError, match=rf"cannot replay demo file {path}: 2 of 2 demos .* record no initial state"):
+        Experiment(composed("algo=ddpgfd", "reward=sparse", *TINY, f"demos.path={path}"), tmp_path / "run")
 
 
 @pytest.mark.parametrize("dt", [0.01, 1.0])

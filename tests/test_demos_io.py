@@ -144,6 +144,27 @@ def test_a_dangling_link_or_an_unreadable_attribute_is_no_traceback(tmp_path, mo
             read()
 
 
+def test_initial_states_must_be_numbers_and_alike_in_every_demo(tmp_path):
+    """A replay stacks the demos' states key by key: a demo that lacks one, or holds text, is refused on load."""
+    import pickle
+
+    rng = np.random.default_rng(4)
+    demos = [fake_demo(rng, 20, final=False, flags=False) for _ in range(3)]
+    del demos[2]["init_state_dict"]["door_body_pos"]
+    path = tmp_path / "unlike.pickle"
+    path.write_bytes(pickle.dumps(demos, protocol=3))
+    with pytest.raises(ValueError, match=r"unlike\.pickle \(demo 2\): its initial state holds qpos \(30,\), "
+                                         r"qvel \(30,\), demo 0's door_body_pos \(3,\), qpos \(30,\), qvel \(30,\); "
+                                         r"every demo must record the same state arrays"):
+        load_demos(path, "door")
+    demos = [fake_demo(rng, 20, final=False, flags=False) for _ in range(2)]
+    demos[1]["init_state_dict"]["qpos"] = np.array(["a"] * 30)
+    path = tmp_path / "text.pickle"
+    path.write_bytes(pickle.dumps(demos, protocol=3))
+    with pytest.raises(ValueError, match=r"text\.pickle \(demo 1\): its initial state's qpos is not numeric"):
+        load_demos(path, "door")
+
+
 def test_non_finite_demo_values_are_refused_naming_the_demo_and_step(tmp_path):
     rng = np.random.default_rng(3)
     demos = [fake_demo(rng, 50), fake_demo(rng, 40)]

@@ -13,12 +13,12 @@ terminated where the task terminates (a dropped pen). Actions are clipped to
 of DDPG's tanh actor.
 """
 
-import numpy as np
 import torch
 from tensordict import TensorDict
 
 from ..collectors import first_episode_mask
 from ..demos import check_replayable
+from ..demos.replay import reset_to_demo_states
 from ..envs import make_env
 
 __all__ = ["replay_demo_episodes"]
@@ -28,9 +28,7 @@ def replay_demo_episodes(task: str, reward: str, demos: list[dict], threads: int
     """A (D, T_max) TensorDict like the episode sampler's (observation, action, "next", "mask")."""
     check_replayable(demos, f"the {task} demonstrations")
     env = make_env(task, num_envs=len(demos), reward=reward, seed=0, threads=threads)
-    states = [d["init_state_dict"] for d in demos]
-    fields = {k: np.stack([s[k] for s in states]) for k in env.task.state_fields if k in states[0]}
-    td = env.reset_to_state(np.stack([s["qpos"] for s in states]), np.stack([s["qvel"] for s in states]), **fields)
+    td = reset_to_demo_states(env, demos)
     lengths = torch.tensor([len(d["actions"]) for d in demos])
     steps = int(lengths.max())
     actions = torch.zeros(len(demos), steps, env.task.act_dim)

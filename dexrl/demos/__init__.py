@@ -67,7 +67,33 @@ def load_demos(path_or_id, task: str) -> list[dict]:
     for d in demos:
         if d.get("init_state_dict") is not None:
             d["init_state_dict"] = {k: v for k, v in d["init_state_dict"].items() if k in keep}
+    _check_initial_states(demos, path)
     return demos
+
+
+def _check_initial_states(demos: list[dict], path) -> None:
+    """Each recorded initial state as float arrays, with the same arrays (names, shapes) in every demo that has one:
+    a replay starts all demos together, from states stacked key by key."""
+    first = None  # (demo index, {key: shape})
+    for i, d in enumerate(demos):
+        state = d.get("init_state_dict")
+        if state is None:
+            continue
+        for key, value in state.items():
+            try:
+                state[key] = np.array(value, np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"demo file {path} (demo {i}): its initial state's {key} is not numeric") from None
+        shapes = {k: v.shape for k, v in sorted(state.items())}
+        if first is None:
+            first = (i, shapes)
+        elif shapes != first[1]:
+            raise ValueError(f"demo file {path} (demo {i}): its initial state holds {_shapes(shapes)}, demo "
+                             f"{first[0]}'s {_shapes(first[1])}; every demo must record the same state arrays")
+
+
+def _shapes(shapes: dict) -> str:
+    return ", ".join(f"{k} {tuple(v)}" for k, v in shapes.items()) or "nothing"
 
 
 def check_replayable(demos: list[dict], source) -> None:

@@ -9,8 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from tensordict import TensorDictBase
 
-from ..envs import make_env
+from ..envs import AdroitEnv, make_env
 
 
 @dataclass(frozen=True)
@@ -29,15 +30,19 @@ class ReplayResult:
         return float(np.median(self.ratios))
 
 
+def reset_to_demo_states(env: AdroitEnv, demos: list[dict]) -> TensorDictBase:
+    """env, one simulation per demo, reset to each demo's recorded initial state (qpos, qvel, task fields)."""
+    states = [d["init_state_dict"] for d in demos]
+    fields = {k: np.stack([s[k] for s in states]) for k in env.task.state_fields if k in states[0]}
+    return env.reset_to_state(np.stack([s["qpos"] for s in states]), np.stack([s["qvel"] for s in states]), **fields)
+
+
 def replay_demos(task: str, demos: list[dict], skip: int = 0, threads: int = 0) -> ReplayResult:
     """All demos at once, one simulation each (on `threads` MuJoCo threads, 0: all cores); returns summed
     from step `skip` on."""
     env = make_env(task, num_envs=len(demos), reward="shaped", seed=0, threads=threads)
-    env.reset()
     lengths = np.array([len(d["actions"]) for d in demos])
-    states = [d["init_state_dict"] for d in demos]
-    fields = {k: np.stack([s[k] for s in states]) for k in states[0] if k in env.task.state_fields}
-    td = env.reset_to_state(np.stack([s["qpos"] for s in states]), np.stack([s["qvel"] for s in states]), **fields)
+    td = reset_to_demo_states(env, demos)
     actions = np.zeros((lengths.max(), len(demos), env.task.act_dim), np.float32)
     for i, d in enumerate(demos):
         actions[: lengths[i], i] = d["actions"]

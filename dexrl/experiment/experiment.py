@@ -33,7 +33,7 @@ from tqdm import tqdm
 from .._errors import first_line
 from ..algorithms import algorithm_checks, build_agent
 from ..collectors import EpisodeSampler, EpisodeStats, episode_stats
-from ..demos import HDF5_SUFFIXES, load_demos
+from ..demos import HDF5_SUFFIXES, check_replayable, load_demos
 from ..demos.minari import is_dataset_id
 from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, refuse_bad_values, saved_demos_name,
@@ -250,9 +250,12 @@ class Experiment:
         if cfg.demos.source == "none" or not cfg.demos.path:
             raise ValueError(f"algo {cfg.algo.name} needs demonstrations: set demos (e.g. demos=human) or demos.path")
         try:
-            return load_demos(cfg.demos.path, cfg.task.name)
+            demos = load_demos(cfg.demos.path, cfg.task.name)
         except FileNotFoundError as e:
             raise FileNotFoundError(f"{e}; {missing_demos_hint(cfg.task.name, cfg.demos.path)}") from None
+        if cfg.algo.replays_demos():
+            check_replayable(demos, f"demo file {cfg.demos.path}")
+        return demos
 
     # -- checkpoints -----------------------------------------------------------
     def _state(self) -> dict:
