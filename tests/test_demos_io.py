@@ -408,7 +408,8 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
     out = tmp_path / "mine" / "h.hdf5"
     config = GenerateConfig(task=TaskConfig("hammer"), policy=str(expert("hammer")), episodes=1, seed=2, out=str(out))
     assert run_generate(config, tmp_path / "unused")[0] == out and len(load_demos(out, "hammer")) == 1
-    for key, value, expected in (("threads", -1, ">= 0 (0: all cores)"), ("torch_threads", 0, ">= 1")):
+    for key, value, expected in (("threads", -1, ">= 0 (0: all cores)"), ("torch_threads", 0, ">= 1"),
+                                 ("max_attempts", -1, ">= 0 (0: 20 x episodes)")):
         bad = GenerateConfig(task=TaskConfig("hammer"), policy="/nowhere.pt", **{key: value})
         with pytest.raises(ValueError, match=re.escape(f"{key} must be {expected}, got {value}")):
             run_generate(bad, tmp_path / "unused")  # refused before the policy file is looked for
@@ -416,6 +417,14 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
         run_generate(GenerateConfig(task=TaskConfig("door"), policy=str(expert("hammer")), out=str(tmp_path / "x.hdf5")),
                      tmp_path)
     assert not (tmp_path / "x.hdf5").exists() and not (tmp_path / "unused").exists()
+    # an out= that could not be written is refused before any rollout (the policy is not even looked for)
+    (tmp_path / "a_file").write_text("")
+    for out, expected in ((tmp_path / "mine", r"is a folder; expected a file name such as .*mine/demos\.hdf5"),
+                          (tmp_path / "d.pickle", r"expected an HDF5 file name ending in \.hdf5 or \.h5"),
+                          (tmp_path / "a_file" / "d.hdf5", r"cannot write into .*a_file$")):
+        bad = GenerateConfig(task=TaskConfig("hammer"), policy="/nowhere.pt", out=str(out))
+        with pytest.raises(ValueError, match=rf"^out={re.escape(str(out))}.*{expected}"):
+            run_generate(bad, tmp_path / "unused")
 
 
 def test_replay_cli_names_a_missing_dataset(tmp_path):

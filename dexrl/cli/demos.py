@@ -18,6 +18,7 @@
   threads: MuJoCo threads (0: all cores).
 """
 
+import os
 import sys
 from pathlib import Path
 
@@ -27,7 +28,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
 from ..config import GenerateConfig, ReplayConfig, refuse_bad_values, thread_checks
-from ..demos import check_replayable, load_demos, save_demos
+from ..demos import HDF5_SUFFIXES, check_replayable, load_demos, save_demos
 from ..demos.generate import GenerateResult, GenerationFailed, generate
 from ..demos.replay import replay_demos
 from ._hydra import CONF_DIR, friendly_errors, register_configs
@@ -47,11 +48,24 @@ def _replay(cfg) -> None:
     print(f"median_ratio={result.median_ratio:.4f}")
 
 
+def check_output_file(out: Path) -> None:
+    """Refuse, before any rollout, an output path that could not be written as an HDF5 demo file."""
+    if out.is_dir():
+        raise ValueError(f"out={out} is a folder; expected a file name such as {out / 'demos.hdf5'}")
+    if out.suffix.lower() not in HDF5_SUFFIXES:
+        raise ValueError(f"out={out}: expected an HDF5 file name ending in {' or '.join(HDF5_SUFFIXES)}")
+    folder = next(p for p in (out.absolute().parent, *out.absolute().parents) if p.exists())
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"out={out}: cannot write into {folder}")
+
+
 def run_generate(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateResult]:
     """Generate the demos and write them (to config.out, or run_dir/<task>-expert-v0.hdf5)."""
-    refuse_bad_values(thread_checks(config))
-    torch.set_num_threads(config.torch_threads)
+    refuse_bad_values([*thread_checks(config),
+                       (config.max_attempts >= 0, "max_attempts", ">= 0 (0: 20 x episodes)", config.max_attempts)])
     out = Path(config.out) if config.out else run_dir / f"{config.task.name}-expert-v0.hdf5"
+    check_output_file(out)
+    torch.set_num_threads(config.torch_threads)
     try:
         result = generate(config.task.name, config.policy, config.episodes, config.noise, config.seed,
                           max_attempts=config.max_attempts or None, noise_units=config.noise_units,
