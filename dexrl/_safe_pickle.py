@@ -137,9 +137,8 @@ def load_stream(
             raise
         raise type(exc)(f"{source}: {exc}") from exc
     except Exception as exc:  # truncated/corrupt streams raise many exception types
-        raise PickleLoadError(
-            f"{source}: truncated or corrupt pickle ({type(exc).__name__}: {exc})"
-        ) from exc
+        reason = " ".join(str(exc).split())  # one line: messages reach the CLI's one-line errors
+        raise PickleLoadError(f"{source}: truncated or corrupt pickle ({type(exc).__name__}: {reason})") from exc
 
 
 def load_restricted(

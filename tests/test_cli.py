@@ -99,6 +99,12 @@ def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):
 
 
 @needs_shared
+def test_replay_refuses_a_skip_past_the_shortest_demo(tmp_path):
+    p = run("dexrl.cli.demos", "replay", "task=door", f"path={DOOR_DEMOS}", "skip=5000", cwd=tmp_path)
+    assert p.returncode == 2 and "skip must be below the shortest demo's length, 223, got 5000" in p.stderr
+
+
+@needs_shared
 def test_demos_of_another_task_are_refused(tmp_path):
     p = run("dexrl.cli.demos", "replay", "task=hammer", f"path={DOOR_DEMOS}", cwd=tmp_path)
     assert p.returncode == 2

@@ -174,6 +174,17 @@ def test_non_finite_demo_values_are_refused_naming_the_demo_and_step(tmp_path):
     with pytest.raises(ValueError, match=r"nan\.hdf5 \(demo 1\) holds non-finite actions at 2 step\(s\), "
                                          r"the first at step 7$"):
         load_demos(path, "door")
+    demos[1]["actions"][:] = 0.0
+    demos[0]["rewards"][4] = np.nan
+    path = save_demos(tmp_path / "nan_reward.hdf5", demos, "door")
+    with pytest.raises(ValueError, match=r"nan_reward\.hdf5 \(demo 0\) holds non-finite rewards at 1 step\(s\), "
+                                         r"the first at step 4$"):
+        load_demos(path, "door")
+    demos[0]["rewards"][4] = 0.0
+    demos[1]["final_observation"][2] = np.inf
+    path = save_demos(tmp_path / "nan_final.hdf5", demos, "door")
+    with pytest.raises(ValueError, match=r"nan_final\.hdf5 \(demo 1\) holds a non-finite final observation$"):
+        load_demos(path, "door")
 
 
 def test_empty_and_missing_are_refused(tmp_path):

@@ -13,7 +13,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from dexrl.demos.hand_dapg import load_hand_dapg_demos
-from dexrl.policies import load_policy, policy_record
+from dexrl.policies import load_policy, policy_record, save_policy
 from dexrl.policies.gaussian_mlp import GaussianMLP, make_actor
 from dexrl.policies.mjrl import load_mjrl_policy, read_mjrl_policy_arrays
 from shared_data import HAND_DAPG, needs_shared
@@ -173,8 +173,23 @@ def test_a_dexrl_policy_file_with_missing_or_misfit_parts_is_refused_by_name(tmp
         load_policy(lacking)
     misfit = tmp_path / "misfit.pt"
     torch.save({**record, "hidden_sizes": [16]}, misfit)
-    with pytest.raises(ValueError, match=r"policy file .*misfit\.pt: its weights do not fit its sizes"):
+    with pytest.raises(ValueError, match=r"policy file .*misfit\.pt: its weights do not fit its sizes \(obs 39, act 28, "
+                                         r"hidden \[16\]\): layers\.0\.bias \(8,\) \(expected \(16,\)\)"):
         load_policy(misfit)
+    for key, value in (("obs_dim", -3), ("hidden_sizes", []), ("min_log_std", "low"), ("state_dict", 5)):
+        malformed = tmp_path / f"malformed_{key}.pt"
+        torch.save({**record, key: value}, malformed)
+        with pytest.raises(ValueError, match=rf"malformed_{key}\.pt \(dexrl-policy/1\) has malformed {key}"):
+            load_policy(malformed)
+    cut = tmp_path / "cut.pt"
+    save_policy(net, cut)
+    cut.write_bytes(cut.read_bytes()[:1000])
+    with pytest.raises(ValueError, match=r"cut\.pt is a damaged torch file \(truncated"):
+        load_policy(cut)
+    huge = tmp_path / "huge.pt"  # the task's sizes are checked before a network is built
+    torch.save({**record, "obs_dim": 10**12}, huge)
+    with pytest.raises(ValueError, match=r"huge\.pt takes observations of size 1000000000000, the task gives 39"):
+        load_policy(huge, obs_dim=39, act_dim=28)
 
 
 def test_a_run_folder_stands_for_its_newest_policy(tmp_path):

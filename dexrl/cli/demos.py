@@ -41,6 +41,8 @@ def _replay(cfg) -> None:
                        *thread_checks(config)])
     demos = load_demos(config.path, config.task.name)
     check_replayable(demos, config.path)
+    shortest = min(len(d["actions"]) for d in demos)
+    refuse_bad_values([(config.skip < shortest, "skip", f"below the shortest demo's length, {shortest}", config.skip)])
     result = replay_demos(config.task.name, demos, skip=config.skip, threads=config.threads)
     print(f"{'demo':>4} {'recorded':>10} {'replayed':>10} {'ratio':>7} {'goal_steps':>10} {'success':>7}")
     for i, (rec, rep, ratio) in enumerate(zip(result.recorded, result.replayed, result.ratios)):

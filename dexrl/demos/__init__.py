@@ -56,11 +56,14 @@ def load_demos(path_or_id, task: str) -> list[dict]:
                 f"demo file {path}{which} has observations of size {obs_dim} and actions of size {act_dim}; "
                 f"task {task} expects {task_cls.obs_dim} and {task_cls.act_dim}"
             )
-        for key in ("observations", "actions"):
-            bad = ~np.isfinite(d[key]).all(1)
+        for key in ("observations", "actions", "rewards"):
+            bad = ~np.isfinite(np.asarray(d[key], np.float64).reshape(len(d[key]), -1)).all(1)
             if bad.any():
                 raise ValueError(f"demo file {path} (demo {i}) holds non-finite {key} at {int(bad.sum())} step(s), "
                                  f"the first at step {int(bad.argmax())}")
+        final = d.get("final_observation")
+        if final is not None and not np.isfinite(final).all():
+            raise ValueError(f"demo file {path} (demo {i}) holds a non-finite final observation")
     if isinstance(recorded_task, str) and recorded_task != task:
         raise ValueError(f"demo file {path} was recorded for task {recorded_task}, not {task}")
     keep = {"qpos", "qvel", *task_cls.state_fields}

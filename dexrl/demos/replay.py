@@ -23,7 +23,9 @@ class ReplayResult:
 
     @property
     def ratios(self) -> np.ndarray:
-        return self.replayed / self.recorded
+        """replayed / recorded: inf or nan where a recorded return is 0."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self.replayed / self.recorded
 
     @property
     def median_ratio(self) -> float:

@@ -1,12 +1,12 @@
 """Policy files: dexrl's own (torch zip, weights only) and the released mjrl pickles."""
 
+import math
 import zipfile
 from pathlib import Path
 
 import torch
 from tensordict.nn import TensorDictModule
 
-from .._errors import first_line
 from .deterministic_mlp import DeterministicMLP
 from .gaussian_mlp import GaussianMLP, check_sizes, make_actor
 from .mjrl import load_mjrl_policy
@@ -31,22 +31,45 @@ RECORD_KEYS = {FORMAT: ("obs_dim", "act_dim", "hidden_sizes", "min_log_std", "st
                DETERMINISTIC_FORMAT: ("obs_dim", "act_dim", "hidden_sizes", "state_dict")}
 
 
-def policy_from_record(record: dict, path="policy") -> Policy:
+def _is_size(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and x >= 1
+
+
+def policy_from_record(record: dict, path="policy", obs_dim: int | None = None, act_dim: int | None = None) -> Policy:
+    """The policy a record describes, refused by name, before anything is built, if a part is malformed,
+    its sizes do not fit the task (obs_dim, act_dim; None: unchecked) or its weights do not fit its sizes."""
     kind = record.get("format") if isinstance(record, dict) else None
     if kind not in RECORD_KEYS:
         raise ValueError(f"{path} is not a dexrl policy (expected format {FORMAT!r} or {DETERMINISTIC_FORMAT!r})")
     missing = [k for k in RECORD_KEYS[kind] if k not in record]
     if missing:
         raise ValueError(f"policy file {path} ({kind}) lacks {', '.join(missing)}")
+    hidden = record["hidden_sizes"]
+    malformed = [f"{k}={record[k]!r}" for k in ("obs_dim", "act_dim") if not _is_size(record[k])]
+    if not (isinstance(hidden, (list, tuple)) and hidden and all(map(_is_size, hidden))):
+        malformed.append(f"hidden_sizes={hidden!r}")
+    if kind == FORMAT and not (isinstance(record["min_log_std"], (int, float)) and math.isfinite(record["min_log_std"])):
+        malformed.append(f"min_log_std={record['min_log_std']!r}")
+    if not (isinstance(record["state_dict"], dict) and all(isinstance(v, torch.Tensor)
+                                                           for v in record["state_dict"].values())):
+        malformed.append("state_dict (expected a mapping of names to tensors)")
+    if malformed:
+        raise ValueError(f"policy file {path} ({kind}) has malformed {', '.join(malformed)} "
+                         "(sizes: integers >= 1; hidden_sizes: a non-empty list of them)")
+    check_sizes(path, record["obs_dim"], record["act_dim"], obs_dim, act_dim)
     if kind == FORMAT:
-        net = GaussianMLP(record["obs_dim"], record["act_dim"], record["hidden_sizes"],
-                          min_log_std=record["min_log_std"])
+        net = GaussianMLP(record["obs_dim"], record["act_dim"], hidden, min_log_std=record["min_log_std"])
     else:
-        net = DeterministicMLP(record["obs_dim"], record["act_dim"], record["hidden_sizes"])
-    try:
-        net.load_state_dict(record["state_dict"])
-    except RuntimeError as e:  # torch lists the missing, unexpected and mis-sized tensors
-        raise ValueError(f"policy file {path}: its weights do not fit its sizes: {first_line(e)}") from None
+        net = DeterministicMLP(record["obs_dim"], record["act_dim"], hidden)
+    expected = {k: tuple(v.shape) for k, v in net.state_dict().items()}
+    found = {k: tuple(v.shape) for k, v in record["state_dict"].items()}
+    if found != expected:
+        differ = [f"{k} {found.get(k, 'missing')} (expected {expected.get(k, 'none')})"
+                  for k in sorted(set(found) | set(expected)) if found.get(k) != expected.get(k)]
+        raise ValueError(f"policy file {path}: its weights do not fit its sizes (obs {record['obs_dim']}, act "
+                         f"{record['act_dim']}, hidden {list(hidden)}): {'; '.join(differ[:3])}"
+                         + (f"; and {len(differ) - 3} more" if len(differ) > 3 else ""))
+    net.load_state_dict(record["state_dict"])
     return net
 
 
@@ -80,6 +103,9 @@ def load_policy(path, obs_dim: int | None = None, act_dim: int | None = None) ->
     if not path.is_file():
         raise FileNotFoundError(f"policy file {path} does not exist")
     if not zipfile.is_zipfile(path):
+        with open(path, "rb") as f:
+            if f.read(4) == b"PK\x03\x04":  # a zip's start without its end: a torch file cut short
+                raise ValueError(f"policy file {path} is a damaged torch file (truncated: its zip directory is missing)")
         return load_mjrl_policy(path, obs_dim, act_dim)
     try:
         record = torch.load(path, map_location="cpu", weights_only=True)
@@ -87,6 +113,4 @@ def load_policy(path, obs_dim: int | None = None, act_dim: int | None = None) ->
         raise ValueError(f"policy file {path} is damaged or not a torch file: {e}") from None
     if isinstance(record, dict) and "policy" in record:  # a run checkpoint
         record = record["policy"]
-    net = policy_from_record(record, path)
-    check_sizes(path, net.obs_dim, net.act_dim, obs_dim, act_dim)
-    return net
+    return policy_from_record(record, path, obs_dim, act_dim)
