@@ -167,11 +167,6 @@ class PolicyGradientConfig:
         """BC and eq. 6 read the recorded pairs; nothing is replayed."""
         return False
 
-    @staticmethod
-    def settings_before(algo: dict) -> dict:
-        """The values that runs saved before a setting existed had, where they are not its default."""
-        return {}
-
 
 @dataclass
 class DDPGConfig:
@@ -208,7 +203,7 @@ class DDPGConfig:
     per_beta: float = 0.4  # fixed for the whole run (Schaul et al. anneal it to 1)
     per_eps: float = 1e-6
     demo_bonus: float = 1.0
-    per_weights: str = "mean"  # mean: mean(w·loss) (Schaul et al.); normalised: Σ w·loss / Σ w (torchrl's reduction)
+    per_weights: str = "normalised"  # Σ w·loss / Σ w (torchrl's reduction) | mean: mean(w·loss) (Schaul et al.)
     n_step: int = 1  # > 1: a critic term on n-step targets, weighted nstep_weight
     nstep_weight: float = 0.0
     pretrain_steps: int = 0  # gradient steps on the demos alone before interaction
@@ -220,11 +215,6 @@ class DDPGConfig:
         """The demos' actions are replayed in the env (from their initial states) to fill the buffer."""
         return self.demos_in_buffer
 
-    @staticmethod
-    def settings_before(algo: dict) -> dict:
-        """The values that runs saved before a setting existed had, where they are not its default."""
-        return {"per_weights": "normalised"} if algo.get("prioritized") else {}
-
 
 ALGO_CONFIGS = (PolicyGradientConfig, DDPGConfig)  # the algorithm families
 
@@ -233,7 +223,7 @@ def saved_algo_config(algo: dict):
     """The typed config of a saved run's algo section (config.json): the family whose fields it holds."""
     for cls in ALGO_CONFIGS:
         if set(algo) <= {f.name for f in fields(cls)}:
-            return cls(**{**cls.settings_before(algo), **algo})
+            return cls(**algo)
     raise ValueError(f"saved algo config {algo.get('name')!r} fits no algorithm family")
 
 

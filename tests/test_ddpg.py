@@ -21,7 +21,7 @@ from dexrl.baselines.replay import TorchPrioritizedSampler
 from dexrl.baselines.segment_tree import MinTree, SumTree
 from dexrl.cli._hydra import CONF_DIR, register_configs
 from dexrl.cli.eval import run_eval
-from dexrl.config import DDPGConfig, EvalConfig, TaskConfig, completed_algo
+from dexrl.config import DDPGConfig, EvalConfig, TaskConfig
 from dexrl.demos import load_demos, save_demos
 from dexrl.experiment import Experiment
 from dexrl.experiment.experiment import validate
@@ -101,17 +101,6 @@ def test_ou_noise_steps_with_its_time_step(dt):
     expected = 0.2 * dt ** 0.5
     assert first["action"].std().item() == pytest.approx(expected, rel=0.05)
     assert second["action"].std().item() == pytest.approx(expected * (1 + (1 - 0.15 * dt) ** 2) ** 0.5, rel=0.05)
-
-
-def test_runs_saved_before_per_weights_existed_had_torchrls_reduction():
-    """A saved DDPGfD config without per_weights ran Σ w·loss / Σ w; a plain DDPG run has no weights."""
-    saved = {k: v for k, v in json.loads(json.dumps(DDPGConfig(prioritized=True).__dict__)).items()
-             if k != "per_weights"}
-    assert completed_algo(saved)["per_weights"] == "normalised"
-    assert completed_algo({**saved, "prioritized": False})["per_weights"] == "mean"
-    assert completed_algo({**saved, "per_weights": "mean"})["per_weights"] == "mean"
-    with pytest.raises(ValueError, match="algo.step_size must be > 0, got -1.0"):  # the NPG family's own checks
-        validate(composed("algo=dapg", "algo.step_size=-1"))
 
 
 # ---------------------------------------------------------------- n-step targets

@@ -11,7 +11,7 @@ per_alpha: 0.6
 per_beta: 0.4
 per_eps: 1.0e-6
 demo_bonus: 1.0
-per_weights: mean     # importance weights as mean(w * loss) (Schaul et al.); normalised: torchrl's sum(w * loss) / sum(w)
+per_weights: normalised  # importance weights as torchrl's sum(w * loss) / sum(w); mean: mean(w * loss) (Schaul et al.)
 n_step: 10
 nstep_weight: 1.0
 actor_l2: 1.0e-4

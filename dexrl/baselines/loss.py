@@ -10,9 +10,9 @@ Terms, each sent to one network only:
 Targets come from the target networks (delay_actor and delay_value), which
 SoftUpdate moves. A batch from the prioritized memory carries "priority_weight"
 w = (p / p_min)^-β, which weights the actor and both critic terms: by default as
-Schaul et al.'s mean(w · loss), so that a batch of high-priority samples counts
-less as a whole; with weights_mean=False as torchrl's reduction Σ w · loss / Σ w,
-which keeps only their relative sizes within the batch.
+torchrl's reduction Σ w · loss / Σ w, their relative sizes within the batch;
+with weights_mean=True as Schaul et al.'s mean(w · loss), which also shrinks
+the whole batch's terms by mean(w) (beside the unweighted L2 terms).
 "td_error" is the per-sample squared 1-step TD error, for the priorities.
 With nstep_weight = 0 and no L2 this is plain DDPG.
 """
@@ -26,7 +26,7 @@ __all__ = ["DDPGfDLoss"]
 
 class DDPGfDLoss(DDPGLoss):
     def __init__(self, actor_network, value_network, *, gamma: float, nstep_weight: float = 0.0,
-                 actor_l2: float = 0.0, critic_l2: float = 0.0, weights_mean: bool = True):
+                 actor_l2: float = 0.0, critic_l2: float = 0.0, weights_mean: bool = False):
         super().__init__(actor_network, value_network, delay_actor=True, delay_value=True)
         self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.nstep_weight, self.actor_l2, self.critic_l2 = nstep_weight, actor_l2, critic_l2
