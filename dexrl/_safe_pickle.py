@@ -79,7 +79,6 @@ class RestrictedUnpickler(pickle._Unpickler):
                 f"this loader only allows {_describe(self._allowed)}"
             ) from None
 
-
     def load_build(self) -> None:
         target = self.stack[-2]  # BUILD pops the state and sets it on the object below it
         state = self.stack[-1]

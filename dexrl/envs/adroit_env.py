@@ -14,8 +14,9 @@ code's ``evaluate_success`` read at any step), ``step_count``,
 ``invalid_action`` (the action had a NaN/inf: the zero action applied, i.e.
 each actuator at the middle of its range, and the episode truncated) and
 ``unstable`` (MuJoCo warned of a diverging state and restarted the simulation,
-or the state went non-finite: episode terminated, so nothing bootstraps from it). Finished simulations are reset by TorchRL's partial reset
-with fresh randomisation from their own generators.
+or the state went non-finite: episode terminated, so nothing bootstraps from
+it). Finished simulations are reset by TorchRL's partial reset with fresh
+randomisation from their own generators.
 """
 
 from typing import Optional

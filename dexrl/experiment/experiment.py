@@ -44,8 +44,8 @@ from .checkpoint import (checkpoint_iteration, latest_checkpoint, load_checkpoin
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
-# threads: MuJoCo's results do not depend on it, and the update keeps the torch threads the run started with
 LOCK_ATTEMPTS = 5  # tries, 0.1 s apart, to lock a run folder before refusing it
+# threads: MuJoCo's results do not depend on it, and the update keeps the torch threads the run started with
 RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress", "threads"})
 NUMERIC_PACKAGES = ("mujoco", "torch", "torchrl", "tensordict", "numpy")  # what a run's numbers depend on
 

@@ -48,8 +48,9 @@ def policy_from_record(record: dict, path="policy", obs_dim: int | None = None, 
     malformed = [f"{k}={record[k]!r}" for k in ("obs_dim", "act_dim") if not _is_size(record[k])]
     if not (isinstance(hidden, (list, tuple)) and hidden and all(map(_is_size, hidden))):
         malformed.append(f"hidden_sizes={hidden!r}")
-    if kind == FORMAT and not (isinstance(record["min_log_std"], (int, float)) and math.isfinite(record["min_log_std"])):
-        malformed.append(f"min_log_std={record['min_log_std']!r}")
+    floor = record.get("min_log_std", 0.0)
+    if not (isinstance(floor, (int, float)) and math.isfinite(floor)):
+        malformed.append(f"min_log_std={floor!r}")
     if not (isinstance(record["state_dict"], dict) and all(isinstance(v, torch.Tensor)
                                                            for v in record["state_dict"].values())):
         malformed.append("state_dict (expected a mapping of names to tensors)")
@@ -105,7 +106,7 @@ def load_policy(path, obs_dim: int | None = None, act_dim: int | None = None) ->
     if not zipfile.is_zipfile(path):
         with open(path, "rb") as f:
             if f.read(4) == b"PK\x03\x04":  # a zip's start without its end: a torch file cut short
-                raise ValueError(f"policy file {path} is a damaged torch file (truncated: its zip directory is missing)")
+                raise ValueError(f"policy file {path} is a damaged torch file (truncated: no zip directory)")
         return load_mjrl_policy(path, obs_dim, act_dim)
     try:
         record = torch.load(path, map_location="cpu", weights_only=True)
