@@ -2,7 +2,8 @@
 
     finished     summary.json, written when the run ends
     in progress  no summary.json yet, or one from before the run was resumed for more iterations: the metrics so far
-    interrupted  in progress, but no process holds its run.lock: killed or stopped (resume=true continues it)
+    interrupted  in progress, but no process holds its run.lock: killed, timed out or ended by Ctrl-C
+                 (resume=true continues it)
     skipped      a broken summary.json, no readable config, a failed sweep job (error.txt), or a run
                  that never started (refused at start: only Hydra's files in its folder)
 
