@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 from numpy._core import multiarray as _np_multiarray
 
+from ._errors import one_line
+
 __all__ = [
     "PickleLoadError",
     "ForbiddenGlobalError",
@@ -86,7 +88,7 @@ class RestrictedUnpickler(pickle._Unpickler):
             plain = isinstance(state, tuple) and len(state) >= 5 and state[2:5] == (None, None, None)
             if not plain:
                 raise ForbiddenGlobalError(f"{self._source}: refusing a dtype with fields or subarrays")
-        elif not (self._classes and isinstance(target, self._classes)) or isinstance(target, type):
+        elif isinstance(target, type) or not isinstance(target, self._classes):
             raise ForbiddenGlobalError(f"{self._source}: refusing to set the state of {type(target).__name__} "
                                        f"{target!r:.60}: only instances of the allowed classes take state")
         super().load_build()
@@ -136,8 +138,8 @@ def load_stream(
             raise
         raise type(exc)(f"{source}: {exc}") from exc
     except Exception as exc:  # truncated/corrupt streams raise many exception types
-        reason = " ".join(str(exc).split())  # one line: messages reach the CLI's one-line errors
-        raise PickleLoadError(f"{source}: truncated or corrupt pickle ({type(exc).__name__}: {reason})") from exc
+        reason = f"{type(exc).__name__}: {one_line(exc)}"  # one line: messages reach the CLI's one-line errors
+        raise PickleLoadError(f"{source}: truncated or corrupt pickle ({reason})") from exc
 
 
 def load_restricted(

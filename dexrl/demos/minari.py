@@ -17,6 +17,7 @@ import os
 import re
 from pathlib import Path
 
+from .._errors import one_line
 from .store import read_hdf5_episodes
 
 __all__ = ["DatasetNotFoundError", "dataset_roots", "find_minari_dataset", "is_dataset_id", "load_minari_demos"]
@@ -74,9 +75,8 @@ def find_minari_dataset(dataset_id: str, download: bool = True) -> Path:
     try:
         minari.download_dataset(dataset_id)
     except Exception as e:  # no network, no remote extras, unknown id: minari's reason, on one line
-        reason = " ".join((str(e).strip() or type(e).__name__).split())
         raise DatasetNotFoundError(f"Minari dataset {dataset_id} not found (looked for {searched}) and downloading "
-                                   f"it failed ({type(e).__name__}: {reason}); {how}") from None
+                                   f"it failed ({type(e).__name__}: {one_line(e)}); {how}") from None
     found = _local(dataset_id)
     if found is None:
         raise DatasetNotFoundError(f"Minari dataset {dataset_id}: minari reported a download, but no "

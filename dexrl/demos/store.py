@@ -35,6 +35,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from .._errors import one_line
 from ..envs import TASKS, check_task
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "demo_file_attrs", "load_dexrl_demos", "read_hdf5_episodes", "save_demos"]
@@ -123,7 +124,7 @@ def demo_file_attrs(path) -> dict:
         try:
             return {k: _plain(v) for k, v in f.attrs.items()}
         except (OSError, RuntimeError, KeyError, TypeError) as e:  # a damaged attribute
-            raise ValueError(f"demo file {path} is damaged: {_one_line(e)}") from None
+            raise ValueError(f"demo file {path} is damaged: {one_line(e)}") from None
 
 
 def read_hdf5_episodes(path, what: str = "demo file") -> list[dict]:
@@ -142,7 +143,7 @@ def read_hdf5_episodes(path, what: str = "demo file") -> list[dict]:
                 raise ValueError(f"{what} {path} holds no episodes (no episode_<i> groups)")
             return [_read_episode(f[k], f"{what} {path}, {k}") for _, k in names]
         except (OSError, RuntimeError, KeyError, TypeError) as e:  # damaged inside: h5py's message, one line
-            raise ValueError(f"{what} {path} is damaged: {_one_line(e)}") from None
+            raise ValueError(f"{what} {path} is damaged: {one_line(e)}") from None
 
 
 def _open(path: Path, what: str = "demo file") -> h5py.File:
@@ -152,7 +153,7 @@ def _open(path: Path, what: str = "demo file") -> h5py.File:
         return h5py.File(path, "r")
     except OSError as e:
         raise ValueError(f"{what} {path} is not a readable HDF5 file (corrupt, truncated or another format): "
-                         f"{_one_line(e)}") from None
+                         f"{one_line(e)}") from None
 
 
 def _read_episode(g, where: str) -> dict:
@@ -227,8 +228,3 @@ def _plain(v):
     if isinstance(v, np.generic):
         return v.item()
     return v
-
-
-def _one_line(e: BaseException) -> str:
-    text = str(e).strip() or type(e).__name__
-    return " ".join(text.split())

@@ -32,16 +32,16 @@ def band(runs: list[Run], curve: str, x: str = "iterations") -> Optional[Band]:
     if x not in ("iterations", "env_steps"):
         raise ValueError(f"x must be iterations or env_steps, got {x!r}")
     series = []  # per run: (x, value) arrays sorted by x
-    running = 0
+    logged = running = 0
     for run in runs:
         points = run.curves.get(curve, {})
+        logged += bool(points)
         running += bool(points) and not run.finished
         if x == "env_steps":
             points = {run.env_steps[i]: v for i, v in points.items() if i in run.env_steps}
         if points:
             xs = sorted(points)
             series.append((np.asarray(xs, float), np.asarray([points[i] for i in xs], float)))
-    logged = sum(bool(run.curves.get(curve)) for run in runs)
     if not series:
         return None
     grid = np.unique(np.concatenate([xs for xs, _ in series]))
