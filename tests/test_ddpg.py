@@ -81,7 +81,8 @@ def test_ddpgfd_refuses_demos_without_initial_states_before_building_envs(tmp_pa
     demos = [{k: v for k, v in d.items() if k != "init_state_dict"} for d in load_demos(DOOR_DEMOS, "door")[:2]]
     path = save_demos(tmp_path / "stateless.hdf5", demos, "door")
     monkeypatch.setattr(experiment, "make_env", lambda *a, **k: pytest.fail("an env was built"))
-    with pytest.raises(ValueError, match=rf"cannot replay demo file {path}: 2 of 2 demos .* record no initial state"):
+    with pytest.raises(ValueError, match=rf"cannot replay demo file {path}: 2 of 2 demos .* "
+                                         r"record no whole initial state for door"):
         Experiment(composed("algo=ddpgfd", "reward=sparse", *TINY, f"demos.path={path}"), tmp_path / "run")
 
 

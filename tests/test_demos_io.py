@@ -274,8 +274,20 @@ def test_minari_dataset_without_state_cannot_be_replayed(tmp_path, monkeypatch):
     monkeypatch.setenv("DEXRL_DATA_DIR", str(tmp_path))
     demos = load_demos("D4RL/door/expert-v2", "door")
     assert demos[0]["init_state_dict"] is None
-    with pytest.raises(ValueError, match=r"cannot replay D4RL/door/expert-v2: 1 of 1 demos .* no initial state"):
-        check_replayable(demos, "D4RL/door/expert-v2")
+    with pytest.raises(ValueError, match=r"cannot replay D4RL/door/expert-v2: 1 of 1 demos .* no whole initial state "
+                                         r"for door \(demo 0 lacks qpos, qvel, door_body_pos; expected qpos, qvel, "
+                                         r"door_body_pos in infos or init_state_dict\)"):
+        check_replayable(demos, "D4RL/door/expert-v2", "door")
+
+
+def test_a_state_without_the_tasks_fields_cannot_be_replayed():
+    """The released env's set_env_state needs door_body_pos too: without it the door would sit wherever."""
+    demos = [{"init_state_dict": {"qpos": np.zeros(30), "qvel": np.zeros(30), "door_body_pos": np.zeros(3)}},
+             {"init_state_dict": {"qpos": np.zeros(30), "qvel": np.zeros(30)}}]
+    check_replayable(demos[:1], "door.pickle", "door")
+    with pytest.raises(ValueError, match=r"cannot replay door.pickle: 1 of 2 demos \(first: demo 1\) .* "
+                                         r"\(demo 1 lacks door_body_pos; expected qpos, qvel, door_body_pos"):
+        check_replayable(demos, "door.pickle", "door")
 
 
 @pytest.mark.parametrize("minari_module", ["missing", "offline"])
@@ -364,6 +376,8 @@ def test_generate_hammer_expert_demos_replay_exactly(tmp_path):
     replay = replay_demos("hammer", demos)
     assert np.abs(replay.ratios - 1).max() <= 1e-6
     assert np.array_equal(replay_demos("hammer", demos, threads=1).replayed, replay.replayed)  # on any threads
+    heavy = replay_demos("hammer", demos, mass_scale=4.0)  # the same actions swing a heavier hammer
+    assert np.abs(heavy.replayed - replay.replayed).min() > 1e-3
     # all successful: re-run from the recorded states in a fresh env, read success at the end
     env = make_env("hammer", num_envs=3, seed=123)
     env.reset()

@@ -76,7 +76,7 @@ def test_sparse_reward_is_goal_indicator_and_success_counts_goal_steps():
     # a recorded state with the door wide open: the goal holds at every step
     qpos = np.zeros(env.batch.model.nq)
     qpos[env.task.hinge] = 1.5
-    td = env.reset_to_state(qpos, np.zeros(env.batch.model.nv))
+    td = env.reset_to_state(qpos, np.zeros(env.batch.model.nv), door_body_pos=env.batch.model.body("frame").pos)
     for k in range(1, 28):
         td = env.step(td.set("action", torch.zeros(1, 28)))["next"]
         hinge = env._sim.qpos[0, env.task.hinge]
@@ -269,6 +269,22 @@ def test_a_resized_hammer_starts_above_the_table_as_at_its_size():
         assert touching == []
 
 
+def test_a_recorded_state_gets_the_object_scales_as_a_reset_does():
+    """Replays (dexrl-demos replay, DDPGfD's demo transitions) run in the env's varied world, not the nominal one."""
+    env = make_env("relocate", num_envs=3, seed=0, mass_scale=2.0, size_scale=[0.8, 1.2], threads=1)
+    model, b = env.batch.model, env.task.obj
+    obj_pos = np.array([[0.1, 0.2, 0.035], [-0.1, 0.25, 0.035], [0.0, 0.15, 0.035]])
+    env.reset_to_state(model.qpos0, np.zeros(model.nv), obj_pos=obj_pos, target_pos=np.array([0.0, -0.2, 0.25]))
+    np.testing.assert_allclose(env._fields["body_mass"][:, b], 2 * model.body_mass[b])
+    size = env.size_scales
+    assert size.min() >= 0.8 and size.max() <= 1.2 and size.std() > 0
+    np.testing.assert_allclose(env._fields["geom_size"][:, env.scaling.geoms[0], 0], 0.035 * size)
+    # x and y as recorded; the height of a ball of radius 0.035 * size resting on the table
+    np.testing.assert_allclose(env._fields["body_pos"][:, b, :2], obj_pos[:, :2])
+    np.testing.assert_allclose(env._fields["body_pos"][:, b, 2],
+                               model.body_pos[b, 2] + (size - 1) * env.task.object_rest_height)
+
+
 def test_door_size_is_refused_but_its_mass_scales():
     with pytest.raises(ValueError, match=r"size_scale must be 1 for door, got 1.2: the door panel hangs on a hinge"):
         make_env("door", size_scale=1.2)
@@ -291,15 +307,17 @@ def test_recorded_states_that_do_not_fit_are_refused_by_name():
     nq, nv = env.batch.model.nq, env.batch.model.nv
     with pytest.raises(ValueError, match=r"hammer: recorded state qpos must have shape \(33,\) or \(2, 33\) "
                                          r"\(one per simulation\), got \(34,\)"):
-        env.reset_to_state(np.zeros(nq + 1), np.zeros(nv))
+        env.reset_to_state(np.zeros(nq + 1), np.zeros(nv), board_pos=np.zeros(3))
+    with pytest.raises(ValueError, match=r"hammer: a recorded state needs board_pos besides qpos and qvel"):
+        env.reset_to_state(np.zeros(nq), np.zeros(nv))
     with pytest.raises(ValueError, match=r"hammer: recorded state board_pos must have shape \(3,\) or \(2, 3\)"):
         env.reset_to_state(np.zeros(nq), np.zeros(nv), board_pos=np.zeros(2))
     with pytest.raises(ValueError, match=r"hammer: recorded state qvel has non-finite values"):
-        env.reset_to_state(np.zeros(nq), np.full(nv, np.nan))
+        env.reset_to_state(np.zeros(nq), np.full(nv, np.nan), board_pos=np.zeros(3))
     qvel = np.zeros((2, nv))
     qvel[1, 0] = 1e12  # finite, but MuJoCo resets a state this fast
     with pytest.raises(ValueError, match=r"hammer: MuJoCo cannot simulate the recorded state of simulation\(s\) \[1\]"):
-        env.reset_to_state(np.zeros(nq), qvel)
+        env.reset_to_state(np.zeros(nq), qvel, board_pos=np.zeros(3))
     board = np.array([[0.05, 0.0, 0.2], [0.05, 0.0, 0.15]])  # one per simulation; target_pos is not read
     env.reset_to_state(np.zeros(nq), np.zeros(nv), board_pos=board, target_pos=np.zeros(3))
     np.testing.assert_array_equal(env._fields["body_pos"][:, env.batch.model.body("nail_board").id], board)

@@ -102,7 +102,7 @@ class DDPGAgent:
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr)
         demo_transitions = None
         if cfg.demos_in_buffer:
-            episodes = replay_demo_episodes(env.task_name, env.reward_type, demos)
+            episodes = replay_demo_episodes(env.task_name, env.reward_type, demos, **env.options)
             demo_transitions = self._transitions(episodes, is_demo=True)
         self.memory = ReplayMemory(cfg.buffer_size, cfg.batch_size, demo_transitions, prioritized=cfg.prioritized,
                                    alpha=cfg.per_alpha, beta=cfg.per_beta, eps=cfg.per_eps,

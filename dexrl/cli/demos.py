@@ -40,10 +40,11 @@ def _replay(cfg) -> None:
     refuse_bad_values([(config.skip >= 0, "skip", ">= 0 (leading steps left out of both returns)", config.skip),
                        *thread_checks(config)])
     demos = load_demos(config.path, config.task.name)
-    check_replayable(demos, config.path)
+    check_replayable(demos, config.path, config.task.name)
     shortest = min(len(d["actions"]) for d in demos)
     refuse_bad_values([(config.skip < shortest, "skip", f"below the shortest demo's length, {shortest}", config.skip)])
-    result = replay_demos(config.task.name, demos, skip=config.skip, threads=config.threads)
+    result = replay_demos(config.task.name, demos, skip=config.skip, source=config.path, threads=config.threads,
+                          mass_scale=config.task.mass_scale, size_scale=config.task.size_scale)
     print(f"{'demo':>4} {'recorded':>10} {'replayed':>10} {'ratio':>7} {'goal_steps':>10} {'success':>7}")
     for i, (rec, rep, ratio) in enumerate(zip(result.recorded, result.replayed, result.ratios)):
         print(f"{i:>4} {rec:>10.1f} {rep:>10.1f} {ratio:>7.4f} {result.goal_steps[i]:>10} {result.success[i]!s:>7}")

@@ -99,13 +99,18 @@ def _shapes(shapes: dict) -> str:
     return ", ".join(f"{k} {tuple(v)}" for k, v in shapes.items()) or "nothing"
 
 
-def check_replayable(demos: list[dict], source) -> None:
-    """Refuse demos without an initial state (qpos, qvel): their actions cannot be replayed."""
+def check_replayable(demos: list[dict], source, task: str) -> None:
+    """Refuse demos without a whole initial state (qpos, qvel and the task's fields, as in the released
+    demos' init_state_dict): their actions cannot be replayed."""
+    needed = ["qpos", "qvel", *TASKS[check_task(task)].state_fields]
     missing = [i for i, d in enumerate(demos)
-               if not isinstance(d.get("init_state_dict"), dict) or not {"qpos", "qvel"} <= d["init_state_dict"].keys()]
+               if not isinstance(d.get("init_state_dict"), dict) or not set(needed) <= d["init_state_dict"].keys()]
     if missing:
+        first = demos[missing[0]].get("init_state_dict")
+        lacks = [k for k in needed if k not in first] if isinstance(first, dict) else needed
         raise ValueError(f"cannot replay {source}: {len(missing)} of {len(demos)} demos (first: demo {missing[0]}) "
-                         f"record no initial state (qpos and qvel in infos or init_state_dict)")
+                         f"record no whole initial state for {task} (demo {missing[0]} lacks {', '.join(lacks)}; "
+                         f"expected {', '.join(needed)} in infos or init_state_dict)")
 
 
 __all__ = [

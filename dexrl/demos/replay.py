@@ -9,9 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 
-from ..envs import AdroitEnv, make_env
+from ..envs import TASKS, AdroitEnv, make_env
+from . import check_replayable
 
 
 @dataclass(frozen=True)
@@ -32,31 +33,52 @@ class ReplayResult:
         return float(np.median(self.ratios))
 
 
-def reset_to_demo_states(env: AdroitEnv, demos: list[dict]) -> TensorDictBase:
+def reset_to_demo_states(env: AdroitEnv, demos: list[dict], source: str = "the demonstrations") -> TensorDictBase:
     """env, one simulation per demo, reset to each demo's recorded initial state (qpos, qvel, task fields)."""
+    check_replayable(demos, source, env.task_name)
     states = [d["init_state_dict"] for d in demos]
-    fields = {k: np.stack([s[k] for s in states]) for k in env.task.state_fields if k in states[0]}
+    fields = {k: np.stack([s[k] for s in states]) for k in env.task.state_fields}
     return env.reset_to_state(np.stack([s["qpos"] for s in states]), np.stack([s["qvel"] for s in states]), **fields)
 
 
-def replay_demos(task: str, demos: list[dict], skip: int = 0, threads: int = 0) -> ReplayResult:
-    """All demos at once, one simulation each (on `threads` MuJoCo threads, 0: all cores); returns summed
-    from step `skip` on."""
-    env = make_env(task, num_envs=len(demos), reward="shaped", seed=0, threads=threads)
-    lengths = np.array([len(d["actions"]) for d in demos])
-    td = reset_to_demo_states(env, demos)
-    actions = np.zeros((lengths.max(), len(demos), env.task.act_dim), np.float32)
+def replay_actions(task: str, demos: list[dict], reward: str = "shaped", source: str = "the demonstrations",
+                   **env_options) -> TensorDict:
+    """Each demo's actions replayed from its recorded initial state, one simulation per demo.
+
+    A (D, T_max) TensorDict of observation, action and "next" (observation, reward, done,
+    terminated, goal_achieved), in an env built with make_env's env_options (threads: MuJoCo
+    threads, default all cores; the object's scales, drawn per demo). Each demo runs
+    to its own length, past the task's horizon, and is done (truncated) at its last step or
+    terminated where the task terminates (a dropped pen); the steps after a shorter demo's
+    end hold zero actions. Actions are clipped to [-1, 1], which is what the env applies.
+    """
+    env = make_env(task, num_envs=len(demos), reward=reward, seed=0, **env_options)
+    td = reset_to_demo_states(env, demos, source)
+    lengths = torch.tensor([len(d["actions"]) for d in demos])
+    steps = int(lengths.max())
+    actions = torch.zeros(len(demos), steps, env.task.act_dim)
     for i, d in enumerate(demos):
-        actions[: lengths[i], i] = d["actions"]
-    rewards = np.zeros((lengths.max(), len(demos)))
-    goals = np.zeros((lengths.max(), len(demos)), bool)
-    for t in range(lengths.max()):  # stepped past the horizon: a demo runs to its own length
-        td = env.step(td.set("action", torch.from_numpy(actions[t])))["next"]
-        rewards[t] = td["reward"][:, 0].numpy()
-        goals[t] = td["goal_achieved"][:, 0].numpy()
-    steps = np.arange(lengths.max())[:, None]
-    keep = (steps >= skip) & (steps < lengths[None])
-    replayed = (rewards * keep).sum(0)
+        actions[i, : lengths[i]] = torch.as_tensor(np.asarray(d["actions"]), dtype=torch.float32).clamp(-1.0, 1.0)
+    obs, after = [], []
+    for t in range(steps):
+        obs.append(td["observation"])
+        td = env.step(td.set("action", actions[:, t]))["next"]
+        after.append(td.select("observation", "reward", "terminated", "goal_achieved"))
+    after = torch.stack(after, 1)
+    last = (torch.arange(steps) == (lengths - 1).unsqueeze(1)).unsqueeze(-1)
+    after["done"] = after["terminated"] | last
+    return TensorDict(observation=torch.stack(obs, 1), action=actions, next=after, batch_size=[len(demos), steps])
+
+
+def replay_demos(task: str, demos: list[dict], skip: int = 0, source: str = "the demonstrations",
+                 **env_options) -> ReplayResult:
+    """Every demo's shaped return replayed (see replay_actions) against its recorded one, both summed from
+    step `skip` on."""
+    lengths = np.array([len(d["actions"]) for d in demos])
+    replay = replay_actions(task, demos, "shaped", source, **env_options)["next"]
+    steps = np.arange(replay.shape[1])[None]
+    within = steps < lengths[:, None]
+    replayed = (replay["reward"][..., 0].double().numpy() * (within & (steps >= skip))).sum(1)
     recorded = np.array([np.asarray(d["rewards"])[skip:].sum() for d in demos])
-    goal_steps = (goals & (steps < lengths[None])).sum(0)
-    return ReplayResult(recorded, replayed, goal_steps, goal_steps > env.task.success_steps)
+    goal_steps = (replay["goal_achieved"][..., 0].numpy() & within).sum(1)
+    return ReplayResult(recorded, replayed, goal_steps, goal_steps > TASKS[task].success_steps)

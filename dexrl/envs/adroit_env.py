@@ -85,6 +85,7 @@ class AdroitEnv(EnvBase):
         num_envs = int(num_envs)
         super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
         self.task_name, self.reward_type, self.num_envs = task, reward, num_envs
+        self.options = {"mass_scale": mass_scale, "size_scale": size_scale, "threads": int(threads)}  # a twin's
         model = load_model(task)
         self.task = TASKS[task](model)
         self.scaling = ObjectScaling(model, self.task.object_body, mass_scale, size_scale,
@@ -150,41 +151,50 @@ class AdroitEnv(EnvBase):
             u = np.stack([self._rngs[i].random(self._draws) for i in ids])
             k = len(self.task.randomisation)
             self.task.randomise(self._fields, ids, u[:, :k])
-            if self.scaling.active:
-                self.mass_scales[ids], self.size_scales[ids] = self.scaling.apply(self._fields, ids, u[:, k:])
-                self.batch.set_const(ids)
+            self._scale_objects(ids, u[:, k:])
             self.batch.forward(ids)
             self.goal_steps[ids] = 0
             self.step_count[ids] = 0
         return self._output(np.zeros(self.num_envs, bool), np.zeros(self.num_envs, bool), stepped=False)
+
+    def _scale_objects(self, ids: np.ndarray, u: np.ndarray) -> None:
+        """Draw the object's mass and size scales of simulations ids from u (len(ids), 2) in [0, 1)."""
+        if self.scaling.active:
+            self.mass_scales[ids], self.size_scales[ids] = self.scaling.apply(self._fields, ids, u)
+            self.batch.set_const(ids)
 
     def reset_to_state(self, qpos: np.ndarray, qvel: np.ndarray, **fields: np.ndarray) -> TensorDictBase:
         """Start every simulation from a recorded state (qpos, qvel and the task's model fields).
 
         The keyword names are the task's recorded-state keys (door: door_body_pos;
         hammer: board_pos; pen: desired_orien; relocate: obj_pos, target_pos), as
-        in the released demonstrations' ``init_state_dict``; keys that follow from
-        those (hammer: target_pos; relocate: hand_qpos, palm_pos) are accepted and, as
-        by the released env's set_env_state, not read.
+        in the released demonstrations' ``init_state_dict``, and all are required, as
+        by the released env's set_env_state; keys that follow from those (hammer:
+        target_pos; relocate: hand_qpos, palm_pos) are accepted and not read.
         Each value is one state for all simulations or one row per simulation; a
-        wrong shape, a non-finite value or a state MuJoCo cannot simulate is refused.
+        missing key, a wrong shape, a non-finite value or a state MuJoCo cannot
+        simulate is refused. The object's scales are drawn as at a reset.
         """
         n, model, task = self.num_envs, self.batch.model, self.task
         unknown = set(fields) - set(task.state_fields) - set(task.derived_state_keys)
         if unknown:
             raise ValueError(f"{self.task_name} has no state field(s) {sorted(unknown)}; "
                              f"expected {sorted(task.state_fields)}")
+        missing = [key for key in task.state_fields if key not in fields]
+        if missing:
+            raise ValueError(f"{self.task_name}: a recorded state needs {', '.join(missing)} besides qpos and qvel "
+                             f"(the task's model fields that each reset draws)")
         qpos, qvel = self._state_value("qpos", qpos, (model.nq,)), self._state_value("qvel", qvel, (model.nv,))
         values = {}
         for key, (field, name) in task.state_fields.items():
-            if key in fields:
-                shape = getattr(model, field).shape[1:]
-                values[field, task.element(field, name)] = self._state_value(key, fields[key], shape)
+            shape = getattr(model, field).shape[1:]
+            values[field, task.element(field, name)] = self._state_value(key, fields[key], shape)
         self.batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._sim.qpos[:] = qpos
         self._sim.qvel[:] = qvel
         for (field, index), value in values.items():
             self._fields[field][:, index] = value
+        self._scale_objects(np.arange(n), np.stack([r.random(ObjectScaling.draws) for r in self._rngs]))
         warnings = self._divergence_warnings()
         self.batch.forward()
         diverged = np.flatnonzero(self._divergence_warnings() > warnings)

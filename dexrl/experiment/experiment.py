@@ -254,7 +254,7 @@ class Experiment:
         except FileNotFoundError as e:
             raise FileNotFoundError(f"{e}; {missing_demos_hint(cfg.task.name, cfg.demos.path)}") from None
         if cfg.algo.replays_demos():
-            check_replayable(demos, f"demo file {cfg.demos.path}")
+            check_replayable(demos, f"demo file {cfg.demos.path}", cfg.task.name)
         return demos
 
     # -- checkpoints -----------------------------------------------------------
