@@ -87,6 +87,9 @@ def test_the_papers_demo_weight_is_lam0_times_the_largest_advantage(whiten):
     metrics = agent.update(batch)
     assert metrics["npg/rl_signal"] == 1.0 and metrics["npg/skipped"] == 0.0
     assert metrics["npg/demo_weight"] == pytest.approx(0.1 * expected.max().item(), rel=1e-6)
+    # CG from x0 = 0 leaves x'Fx = x'g (up to float32 rounding), so eq. 4's step has the quadratic KL delta / 2
+    assert metrics["npg/predicted_kl"] == pytest.approx(agent.cfg.step_size / 2, rel=1e-2)
+    assert metrics["npg/step_norm"] > 0 and metrics["npg/grad_norm"] > 0
     # door's shaped reward is negative until the door moves and the baseline starts at 0: every raw
     # advantage is negative, and so is eq. 6's weight as written, which pushes away from the demos
     assert (metrics["npg/demo_weight"] > 0.0) == whiten

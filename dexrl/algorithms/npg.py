@@ -177,8 +177,9 @@ class PolicyGradientAgent:
         fit = self.value_fitter.fit(rl["observation"], rl["step_count"], returns[mask])
         return {
             "npg/loss_pg": losses["loss_pg"].item(), "npg/loss_demo": losses["loss_demo"].item(),
-            "npg/demo_weight": float(losses["demo_weight"]), "npg/kl": kl, "npg/alpha": step.get("alpha", 0.0),
-            "npg/skipped": float(step["skipped"]), "npg/log_std_mean": self.policy.log_std.mean().item(),
+            "npg/demo_weight": float(losses["demo_weight"]), "npg/kl": kl, "npg/alpha": step["alpha"],
+            "npg/predicted_kl": step["predicted_kl"], "npg/grad_norm": step["grad_norm"],
+            "npg/step_norm": step["step_norm"], "npg/skipped": float(step["skipped"]), "npg/log_std_mean": self.policy.log_std.mean().item(),
             "npg/advantage_std": advantage.std().item(), "npg/rl_signal": float(signal),
             **{f"value/{k}": v for k, v in fit.items()},
         }
