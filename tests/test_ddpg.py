@@ -63,6 +63,8 @@ def test_bad_ddpg_values_are_refused_before_work():
         validate(composed("algo=ddpg", "algo.noise=pink"))
     with pytest.raises(ValueError, match=r"algo.nstep_weight must be >= 0, and 0 unless algo.n_step > 1"):
         validate(composed("algo=ddpgfd", "algo.n_step=1"))
+    with pytest.raises(ValueError, match=r"algo.n_step must be >= 1, and 1 unless algo.nstep_weight > 0 .*, got 10"):
+        validate(composed("algo=ddpgfd", "algo.nstep_weight=0"))  # else its n-step returns would go unused
     with pytest.raises(ValueError, match="algo.pretrain_steps must be >= 0, and 0 unless algo.demos_in_buffer"):
         validate(composed("algo=ddpg", "algo.pretrain_steps=10"))
     with pytest.raises(ValueError, match="algo.ou_dt must be > 0, got 0.0"):

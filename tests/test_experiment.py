@@ -94,7 +94,9 @@ def test_bad_config_is_refused_at_start(tmp_path):
 
 
 @pytest.mark.parametrize("override, message", [
-    ("algo.bc_candidates=0", "algo.bc_candidates must be >= 1, got 0"),
+    ("algo.bc_candidates=0", "algo.bc_candidates must be >= 1, and 1 unless algo.bc_epochs > 0 (it picks among "
+                             "clones), got 0"),
+    ("algo=npg algo.bc_candidates=2", "algo.bc_candidates must be >= 1, and 1 unless algo.bc_epochs > 0"),
     ("algo.value_batch_size=0", "algo.bc_batch_size/value_batch_size/value_epochs must be >= 1 each, got (32, 0, 2)"),
     ("algo.cg_init=ones", "algo.cg_init must be zero or gradient, got 'ones'"),
     ("algo.cg_stop=never", "algo.cg_stop must be relative or absolute, got 'never'"),
