@@ -108,13 +108,12 @@ def loads_restricted(
     source: str,
     *,
     encoding: str = "ASCII",
-    persistent_load: Callable[[Any], Any] | None = None,
-    allow_trailing: bool = False,
 ) -> Any:
-    """Unpickle ``data`` with :class:`RestrictedUnpickler`; errors become :class:`PickleLoadError`."""
+    """Unpickle ``data`` (one whole pickle) with :class:`RestrictedUnpickler`; errors become
+    :class:`PickleLoadError`."""
     f = io.BytesIO(data)
-    obj = load_stream(f, allowed, source, encoding=encoding, persistent_load=persistent_load)
-    if not allow_trailing and f.read(1):
+    obj = load_stream(f, allowed, source, encoding=encoding)
+    if f.read(1):
         raise PickleLoadError(f"{source}: unexpected data after the end of the pickle")
     return obj
 

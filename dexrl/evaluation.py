@@ -6,6 +6,14 @@ from torchrl.envs.utils import ExplorationType
 from .collectors import EpisodeSampler, EpisodeStats, episode_stats
 from .envs import AdroitEnv
 
+MAX_EVAL_ENVS = 100  # simulations an evaluation steps at once by default
+
+
+def eval_num_envs(episodes: int, num_envs: int = 0) -> int:
+    """The simulations of an evaluation of `episodes` episodes (num_envs 0: the default). The episodes a
+    seed gives depend on it, so every evaluation (training's, dexrl-eval's, a grid's) takes it from here."""
+    return num_envs or min(episodes, MAX_EVAL_ENVS)
+
 
 def evaluate(env: AdroitEnv, actor, episodes: int, stochastic: bool = False) -> EpisodeStats:
     """Episode stats of `episodes` episodes of a TorchRL actor (its deterministic mode unless stochastic)."""

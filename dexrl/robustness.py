@@ -5,7 +5,7 @@ same initial states, and only the object differs.
 """
 
 from .envs import make_env
-from .evaluation import evaluate
+from .evaluation import eval_num_envs, evaluate
 
 
 def robustness_grid(task: str, actor, masses: list[float], sizes: list[float], episodes: int, seed: int = 0,
@@ -17,7 +17,7 @@ def robustness_grid(task: str, actor, masses: list[float], sizes: list[float], e
     cells = []
     for mass in masses:
         for size in sizes:
-            env = make_env(task, num_envs or min(episodes, 100), reward, seed=seed, threads=threads,
+            env = make_env(task, eval_num_envs(episodes, num_envs), reward, seed=seed, threads=threads,
                            mass_scale=float(mass), size_scale=float(size))
             stats = evaluate(env, actor, episodes, stochastic=stochastic)
             cells.append({"mass_scale": float(mass), "size_scale": float(size), "success_rate": stats.success_rate,

@@ -32,7 +32,7 @@ from dexrl.demos.generate import GenerationFailed, generate
 from dexrl.demos.replay import replay_demos
 from dexrl.envs import TASKS, make_env
 from dexrl.envs.model import load_model
-from dexrl.policies import GaussianMLP, load_policy
+from dexrl.policies import DeterministicMLP, GaussianMLP, load_policy
 
 DOOR = TASKS["door"]
 
@@ -91,6 +91,21 @@ def test_demo_without_final_observation_or_flags(tmp_path):
     assert "final_observation" not in back  # the repeated last row is not passed off as a real observation
     assert np.array_equal(back["observations"], demo["observations"])
     assert not back["terminations"].any() and back["truncations"].tolist() == [False, False, False, True]
+
+
+def test_demos_whose_flags_or_final_observation_do_not_fit_are_not_written(tmp_path):
+    rng = np.random.default_rng(1)
+    for key, value, message in [
+        ("terminations", np.array(False), r"demo 0: terminations and truncations must have shape \(4,\); "
+                                          r"got \(\) and \(\)"),
+        ("truncations", np.zeros(3, bool), r"demo 0: terminations and truncations must have shape \(4,\); "
+                                           r"got \(4,\) and \(3,\)"),
+        ("final_observation", np.zeros(38), r"demo 0: expected a final_observation of size 39; got shape \(38,\)"),
+    ]:
+        demo = {**fake_demo(rng, 4, final=False, flags=False), key: value}
+        with pytest.raises(ValueError, match=message):
+            save_demos(tmp_path / "d.h5", [demo], "door")
+    assert not (tmp_path / "d.h5").exists()
 
 
 @needs_shared
@@ -354,6 +369,9 @@ def test_generate_noise_in_action_units_and_bad_units():
     np.testing.assert_allclose(actuator["actions"][0] - mean, first / hammer_half_ranges(), atol=1e-5)
     with pytest.raises(ValueError, match="noise_units must be actuator or action, got 'rad'"):
         generate("hammer", net, episodes=1, noise_units="rad")
+    with pytest.raises(ValueError, match=r"policy takes observations of size 39 and outputs actions of size 28; "
+                                         r"task hammer has 46 and 26"):
+        generate("hammer", DeterministicMLP(39, 28, [8]), episodes=1)  # a DDPG policy, checked like any other
 
 
 @needs_shared
@@ -391,7 +409,7 @@ def test_generate_hammer_expert_demos_replay_exactly(tmp_path):
     path = save_demos(tmp_path / "hammer.hdf5", demos, "hammer")
     for a, b in zip(demos, load_demos(path, "hammer")):
         assert_same(a, b)
-    with pytest.raises(ValueError, match=r"hammer\.hdf5 has observations of size 46 .* task door expects 39"):
+    with pytest.raises(ValueError, match=r"hammer\.hdf5 was recorded for task hammer, not door"):
         load_demos(path, "door")
     again = generate("hammer", net, episodes=3, noise=0.1, seed=0, threads=1)
     assert np.array_equal(again.demos[2]["actions"], demos[2]["actions"])  # a seed fixes the demos, on any threads

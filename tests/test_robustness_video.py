@@ -116,7 +116,7 @@ def test_bad_grid_and_video_settings_are_refused(tmp_path):
     with pytest.raises(ValueError, match=r"task.mass_scale is a range \(\[0.5, 1.5\]\): give the grid's values"):
         run_grid(ranged, tmp_path)
     door_sizes = EvalConfig(task=TaskConfig("door"), policy=str(policy), grid=GridConfig(mass=[1, 2], size=[1, 1.2]))
-    with pytest.raises(ValueError, match=r"grid: size_scale must be 1 for door, got 1.2"):
+    with pytest.raises(ValueError, match=r"grid.size must be 1 for door, got 1.2: .* \(grid.mass works\)"):
         run_grid(door_sizes, tmp_path)  # before its first cell, (1, 1), is evaluated
     actor = make_actor(GaussianMLP(39, 28, [8]))
     with pytest.raises(ValueError, match=r"video width must be a positive multiple of 16 \(H.264 blocks\), got 100"):
@@ -126,6 +126,8 @@ def test_bad_grid_and_video_settings_are_refused(tmp_path):
     no_episodes = eval_cli("task=door", f"policy={policy}", "video=true", "episodes=0", f"hydra.run.dir={tmp_path}/z")
     assert no_episodes.returncode == 2 and "dexrl-eval: error: episodes must be >= 1, got 0" in no_episodes.stderr
     assert not list(tmp_path.glob("**/*.mp4")) and not list(tmp_path.glob("**/robustness.*"))
+    with pytest.raises(ValueError, match=r"num_envs must be >= 0 \(0: min\(episodes, 100\)\), got -3"):
+        run_eval(EvalConfig(task=TaskConfig("door"), policy=str(policy), num_envs=-3), tmp_path)
 
 
 def test_rendering_without_a_headless_backend_says_what_to_set(tmp_path):

@@ -180,7 +180,8 @@ class PolicyGradientAgent:
             "npg/loss_pg": losses["loss_pg"].item(), "npg/loss_demo": losses["loss_demo"].item(),
             "npg/demo_weight": float(losses["demo_weight"]), "npg/kl": kl, "npg/alpha": step["alpha"],
             "npg/predicted_kl": step["predicted_kl"], "npg/grad_norm": step["grad_norm"],
-            "npg/step_norm": step["step_norm"], "npg/skipped": float(step["skipped"]), "npg/log_std_mean": self.policy.log_std.mean().item(),
+            "npg/step_norm": step["step_norm"], "npg/skipped": float(step["skipped"]),
+            "npg/log_std_mean": self.policy.log_std.mean().item(),
             "npg/advantage_std": advantage.std().item(), "npg/rl_signal": float(signal),
             **{f"value/{k}": v for k, v in fit.items()},
         }

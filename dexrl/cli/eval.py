@@ -22,7 +22,7 @@ from omegaconf import OmegaConf
 
 from ..config import EvalConfig, refuse_bad_values, thread_checks
 from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
-from ..evaluation import evaluate
+from ..evaluation import MAX_EVAL_ENVS, eval_num_envs, evaluate
 from ..policies import load_policy, policy_actor
 from ..report.grid import write_grid
 from ..robustness import robustness_grid
@@ -33,11 +33,12 @@ from ._hydra import CONF_DIR, friendly_errors, register_configs
 def check_eval(cfg: EvalConfig) -> None:
     """Refuse bad values before any episode is run or filmed, naming the key and what was expected."""
     check_task(cfg.task.name)
-    check_scales(cfg.task.name, cfg.task.mass_scale, cfg.task.size_scale, prefix="task.")
+    check_scales(cfg.task.name, cfg.task.mass_scale, cfg.task.size_scale, names=("task.mass_scale", "task.size_scale"))
     checks = [
         (cfg.seed >= 0, "seed", ">= 0", cfg.seed),
         (cfg.reward.type in REWARDS, "reward.type", " or ".join(REWARDS), cfg.reward.type),
         (cfg.episodes >= 1, "episodes", ">= 1", cfg.episodes),
+        (cfg.num_envs >= 0, "num_envs", f">= 0 (0: min(episodes, {MAX_EVAL_ENVS}))", cfg.num_envs),
         (not cfg.video or cfg.render.episodes >= 1, "render.episodes", ">= 1", cfg.render.episodes),
         *thread_checks(cfg),
     ]
@@ -46,7 +47,7 @@ def check_eval(cfg: EvalConfig) -> None:
         masses, sizes = _grid_axes(cfg)
         for mass in masses:
             for size in sizes:
-                check_scales(cfg.task.name, mass, size, prefix="grid: ")
+                check_scales(cfg.task.name, mass, size, ("grid.mass", "grid.size"))
 
 
 def _setup(cfg: EvalConfig):
@@ -61,7 +62,7 @@ def _setup(cfg: EvalConfig):
 
 def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:
     actor = _setup(cfg)
-    num_envs = cfg.num_envs or min(cfg.episodes, 100)
+    num_envs = eval_num_envs(cfg.episodes, cfg.num_envs)
     env = make_env(cfg.task.name, num_envs=num_envs, reward=cfg.reward.type, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
     stats = evaluate(env, actor, cfg.episodes, stochastic=cfg.stochastic)
@@ -98,7 +99,8 @@ def run_grid(cfg: EvalConfig, out_dir: Path) -> list[dict]:
 
 
 def run_video(cfg: EvalConfig, out_dir: Path) -> list[dict]:
-    """render.episodes videos, the evaluation's first episodes (same seed), as video_<k>.mp4."""
+    """render.episodes videos as video_<k>.mp4: with the mean action, the evaluation's first episodes (same
+    seed: simulation k starts as the evaluation's does); with stochastic=true, other draws of the noise."""
     r = cfg.render
     actor = _setup(cfg)
     env = make_env(cfg.task.name, num_envs=r.episodes, reward=cfg.reward.type, seed=cfg.seed, threads=cfg.threads,

@@ -42,12 +42,12 @@ def load_demos(path_or_id, task: str) -> list[dict]:
     elif path.exists():
         raise ValueError(f"demo source {path} is a folder without data/main_data.hdf5 (not a Minari dataset)")
     elif is_dataset_id(source):
-        path = find_minari_dataset(source)
+        path = find_minari_dataset(source)  # messages name the file found
         demos = read_hdf5_episodes(path, what=f"Minari dataset {source} file")
     else:
         raise FileNotFoundError(f"demo file {path} does not exist")
-    if not demos:
-        raise ValueError(f"demo file {path} holds no demonstrations")
+    if isinstance(recorded_task, str) and recorded_task != task:  # a dexrl file names its task
+        raise ValueError(f"demo file {path} was recorded for task {recorded_task}, not {task}")
     for i, d in enumerate(demos):
         obs_dim, act_dim = d["observations"].shape[1], d["actions"].shape[1]
         if (obs_dim, act_dim) != (task_cls.obs_dim, task_cls.act_dim):
@@ -64,8 +64,6 @@ def load_demos(path_or_id, task: str) -> list[dict]:
         final = d.get("final_observation")
         if final is not None and not np.isfinite(final).all():
             raise ValueError(f"demo file {path} (demo {i}) holds a non-finite final observation")
-    if isinstance(recorded_task, str) and recorded_task != task:
-        raise ValueError(f"demo file {path} was recorded for task {recorded_task}, not {task}")
     keep = {"qpos", "qvel", *task_cls.state_fields}
     for d in demos:
         if d.get("init_state_dict") is not None:

@@ -50,7 +50,7 @@ def _local(dataset_id: str) -> Path | None:
     return None
 
 
-def find_minari_dataset(dataset_id: str, download: bool = True) -> Path:
+def find_minari_dataset(dataset_id: str) -> Path:
     """Path of the dataset's main_data.hdf5: found locally, else downloaded with minari if installed.
 
     Raises DatasetNotFoundError (a FileNotFoundError) naming the id, the
@@ -65,8 +65,6 @@ def find_minari_dataset(dataset_id: str, download: bool = True) -> Path:
     searched = ", ".join(str(r / dataset_id / MAIN_FILE) for r in dataset_roots())
     how = (f"get it with `pip install \"minari[hf]\"` then `minari download {dataset_id}`, "
            f"or put <root>/{dataset_id}/{MAIN_FILE.as_posix()} under $DEXRL_DATA_DIR=<root>")
-    if not download:
-        raise DatasetNotFoundError(f"Minari dataset {dataset_id} not found (looked for {searched}); {how}")
     try:
         minari = importlib.import_module("minari")
     except ImportError:
@@ -84,11 +82,11 @@ def find_minari_dataset(dataset_id: str, download: bool = True) -> Path:
     return found
 
 
-def load_minari_demos(dataset_id: str, download: bool = True) -> list[dict]:
+def load_minari_demos(dataset_id: str) -> list[dict]:
     """The dataset's episodes as demo dicts (observations without the final one).
 
     ``init_state_dict`` is each episode's first infos row (qpos, qvel, task
     state keys), or None when the dataset records no state: such demos
     cannot be replayed.
     """
-    return read_hdf5_episodes(find_minari_dataset(dataset_id, download), what=f"Minari dataset {dataset_id} file")
+    return read_hdf5_episodes(find_minari_dataset(dataset_id), what=f"Minari dataset {dataset_id} file")

@@ -88,15 +88,19 @@ def _episode_arrays(demo: dict, i: int, task_cls) -> dict[str, Any]:
                          f"and rewards (T,) with T >= 1; got {obs.shape}, {act.shape}, {rew.shape}")
     final = demo.get("final_observation")
     recorded = final is not None
-    final = obs[-1] if final is None else np.asarray(final, np.float64).reshape(task_cls.obs_dim)
+    final = obs[-1] if final is None else np.asarray(final, np.float64)
+    if final.shape not in ((task_cls.obs_dim,), (1, task_cls.obs_dim)):
+        raise ValueError(f"{where}: expected a final_observation of size {task_cls.obs_dim}; got shape {final.shape}")
     term = np.zeros(t, bool) if demo.get("terminations") is None else np.asarray(demo["terminations"], bool)
     trunc = demo.get("truncations")
-    if trunc is None:  # a recording that stopped without the task ending it
+    if trunc is None and term.shape == (t,):  # a recording that stopped without the task ending it
         trunc = np.zeros(t, bool)
         trunc[-1] = not term[-1]
     trunc = np.asarray(trunc, bool)
     if term.shape != (t,) or trunc.shape != (t,):
-        raise ValueError(f"{where}: terminations and truncations must have shape ({t},)")
+        raise ValueError(f"{where}: terminations and truncations must have shape ({t},); got {term.shape} and "
+                         f"{trunc.shape}")
+    final = final.reshape(task_cls.obs_dim)
     init = demo.get("init_state_dict") or {}
     init = {k: np.asarray(v, np.float64) for k, v in init.items()}
     return {"observations": np.concatenate([obs, final[None]]), "actions": act, "rewards": rew,

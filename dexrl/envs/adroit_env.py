@@ -46,17 +46,17 @@ def check_task(task: str) -> str:
     return task
 
 
-def check_scales(task: str, mass_scale: Scale = 1.0, size_scale: Scale = 1.0, prefix: str = "") -> None:
+def check_scales(task: str, mass_scale: Scale = 1.0, size_scale: Scale = 1.0,
+                 names: tuple[str, str] = ("mass_scale", "size_scale")) -> None:
     """Refuse a mass or size scale that is malformed, or a size scale for a task that has none.
 
-    prefix goes before the option names in the message (e.g. "task." for a config's keys).
+    names: the two settings as the message calls them (e.g. a config's keys, "task.mass_scale").
     """
-    parse_scale(f"{prefix}mass_scale", mass_scale)
-    sizes = parse_scale(f"{prefix}size_scale", size_scale)
+    parse_scale(names[0], mass_scale)
+    sizes = parse_scale(names[1], size_scale)
     refused = TASKS[check_task(task)].size_scale_refused
     if refused and sizes != (1.0, 1.0):
-        raise ValueError(f"{prefix}size_scale must be 1 for {task}, got {size_scale!r}: {refused} "
-                         "(mass_scale works)")
+        raise ValueError(f"{names[1]} must be 1 for {task}, got {size_scale!r}: {refused} ({names[0]} works)")
 
 
 class AdroitEnv(EnvBase):

@@ -38,7 +38,7 @@ from ..demos.minari import is_dataset_id
 from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, refuse_bad_values, saved_demos_name,
                       thread_checks)
-from ..evaluation import evaluate
+from ..evaluation import eval_num_envs, evaluate
 from .checkpoint import (checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint, write_atomically,
                          write_text_atomically)
 from .run_log import RunLog
@@ -78,7 +78,7 @@ def planned_iterations(cfg: ExperimentConfig) -> int:
 def validate(cfg: ExperimentConfig) -> None:
     """Refuse bad values before any work starts, naming the key and what was expected."""
     check_task(cfg.task.name)
-    check_scales(cfg.task.name, cfg.task.mass_scale, cfg.task.size_scale, prefix="task.")
+    check_scales(cfg.task.name, cfg.task.mass_scale, cfg.task.size_scale, names=("task.mass_scale", "task.size_scale"))
     checks = [
         (cfg.reward.type in REWARDS, "reward.type", " or ".join(REWARDS), cfg.reward.type),
         (cfg.seed >= 0, "seed", ">= 0", cfg.seed),
@@ -191,8 +191,8 @@ class Experiment:
         num_envs = cfg.num_envs or cfg.trajectories_per_iter
         options = dict(threads=cfg.threads, mass_scale=task.mass_scale, size_scale=task.size_scale)
         self.env = make_env(task.name, num_envs, cfg.reward.type, seed=cfg.seed, **options)
-        self.eval_env = make_env(task.name, min(cfg.eval.episodes, 100), cfg.reward.type, seed=cfg.seed + 1_000_003,
-                                 **options)
+        self.eval_env = make_env(task.name, eval_num_envs(cfg.eval.episodes), cfg.reward.type,
+                                 seed=cfg.seed + 1_000_003, **options)
         self.agent = build_agent(cfg.algo, self.env, self.demos)
         self.sampler = EpisodeSampler(self.env, self.agent.actor, cfg.trajectories_per_iter)
         self.iteration, self.env_steps, self.wall_time, self.history = 0, 0, 0.0, []
