@@ -1,4 +1,4 @@
-"""Losses: behaviour cloning, DAPG's augmented policy gradient, and the Gaussian KL."""
+"""Losses: behaviour cloning, DAPG's augmented policy gradient (both PolicyLosses), and the Gaussian KL."""
 
 from .bc import BCLoss, behaviour_cloning, set_normalisation_from_demos
 from .dapg import DAPGLoss

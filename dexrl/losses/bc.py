@@ -10,24 +10,22 @@ import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential
-from torchrl.objectives import LossModule
-
 from dexrl.policies.gaussian_mlp import GaussianMLP, make_actor
+
+from .policy_loss import PolicyLoss
 
 __all__ = ["BCLoss", "behaviour_cloning", "set_normalisation_from_demos"]
 
 LOSS_TYPES = ("nll", "mse")
 
 
-class BCLoss(LossModule):
+class BCLoss(PolicyLoss):
     """Behaviour-cloning loss on (observation, action) pairs.
 
     ``loss_type="nll"`` is the paper's eq. 5, maximum likelihood: ``-mean log π(a|s)``,
     which learns the mean and the log-std together. ``loss_type="mse"`` is the released
     code: MSE between the policy mean and the demo action (the log-std gets no gradient;
     :func:`behaviour_cloning` sets it from the demos afterwards).
-
-    The actor is kept as a plain submodule so its optimizer can take ``actor.parameters()``.
     """
 
     @dataclass
@@ -45,13 +43,8 @@ class BCLoss(LossModule):
     def __init__(self, actor: ProbabilisticTensorDictSequential, loss_type: str = "nll") -> None:
         if loss_type not in LOSS_TYPES:
             raise ValueError(f"loss_type must be one of {LOSS_TYPES}, got {loss_type!r}")
-        super().__init__()
-        self.actor_network = actor
+        super().__init__(actor)
         self.loss_type = loss_type
-
-    @property
-    def functional(self) -> bool:
-        return False
 
     @property
     def in_keys(self) -> list:
@@ -62,8 +55,7 @@ class BCLoss(LossModule):
         return ["loss_bc"]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        # The actor writes loc/scale: give it a shallow copy so the input stays unchanged.
-        dist = self.actor_network.get_dist(tensordict.select(*self.actor_network.in_keys).copy())
+        dist = self._dist(tensordict)
         action = tensordict.get(self.tensor_keys.action)
         if self.loss_type == "nll":
             loss = -dist.log_prob(action).mean()

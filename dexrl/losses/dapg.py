@@ -7,14 +7,15 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential
-from torchrl.objectives import LossModule
+
+from .policy_loss import PolicyLoss
 
 __all__ = ["DAPGLoss"]
 
 WEIGHTINGS = ("paper", "constant")
 
 
-class DAPGLoss(LossModule):
+class DAPGLoss(PolicyLoss):
     """Surrogate whose gradient is eq. 6's g_aug, divided by N_rl.
 
     ``g_aug = Σ_rl ∇ln π(a|s) A(s,a) + Σ_demo ∇ln π(a|s) w``, so
@@ -68,15 +69,10 @@ class DAPGLoss(LossModule):
     ) -> None:
         if weighting not in WEIGHTINGS:
             raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
-        super().__init__()
-        self.actor_network = actor
+        super().__init__(actor)
         self.weighting = weighting
         self.lam0 = float(lam0)
         self.lam1 = float(lam1)
-
-    @property
-    def functional(self) -> bool:
-        return False
 
     @property
     def in_keys(self) -> list:
@@ -93,9 +89,7 @@ class DAPGLoss(LossModule):
         return ["loss_pg", "loss_demo", "demo_weight"]
 
     def _log_prob(self, samples: TensorDictBase) -> torch.Tensor:
-        # The actor writes loc/scale: give it a shallow copy so the input stays unchanged.
-        dist = self.actor_network.get_dist(samples.select(*self.actor_network.in_keys).copy())
-        return dist.log_prob(samples.get(self.tensor_keys.action))
+        return self._dist(samples).log_prob(samples.get(self.tensor_keys.action))
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         rl = tensordict.get(self.tensor_keys.rl)
