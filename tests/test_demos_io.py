@@ -123,8 +123,8 @@ def test_hand_dapg_demos_through_hdf5(tmp_path):
 @needs_shared
 def test_wrong_sizes_are_refused(tmp_path):
     path = save_demos(tmp_path / "door.hdf5", load_demos(DOOR_DEMOS, "door")[:2], "door")
-    with pytest.raises(ValueError, match=r"door\.hdf5 has observations of size 39 and actions of size 28; "
-                                         r"task hammer expects 46 and 26"):
+    with pytest.raises(ValueError, match=r"door\.hdf5 was recorded for task door \(observations of size 39, "
+                                         r"actions of size 28\); task hammer expects 46 and 26"):
         load_demos(path, "hammer")
 
 
@@ -409,7 +409,7 @@ def test_generate_hammer_expert_demos_replay_exactly(tmp_path):
     path = save_demos(tmp_path / "hammer.hdf5", demos, "hammer")
     for a, b in zip(demos, load_demos(path, "hammer")):
         assert_same(a, b)
-    with pytest.raises(ValueError, match=r"hammer\.hdf5 was recorded for task hammer, not door"):
+    with pytest.raises(ValueError, match=r"hammer\.hdf5 was recorded for task hammer \(observations of size 46"):
         load_demos(path, "door")
     again = generate("hammer", net, episodes=3, noise=0.1, seed=0, threads=1)
     assert np.array_equal(again.demos[2]["actions"], demos[2]["actions"])  # a seed fixes the demos, on any threads

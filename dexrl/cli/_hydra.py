@@ -18,6 +18,7 @@ from .._errors import first_line
 from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig,
                       demos_read, run_name)
 from ..experiment import RunRefused
+from ..run_folder import FAILURE_FILE
 
 
 def _conf_dir() -> Path:
@@ -33,7 +34,6 @@ CONF_DIR = _conf_dir()
 
 # errors a user can fix: bad input files, sizes, values (anything else is a bug: its traceback is shown)
 USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
-FAILURE_FILE = "error.txt"  # a failed sweep job's error, in its run folder (dexrl-report lists it)
 
 
 def threads_per_job(n_jobs: int) -> int:

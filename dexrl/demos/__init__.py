@@ -47,7 +47,9 @@ def load_demos(path_or_id, task: str) -> list[dict]:
     else:
         raise FileNotFoundError(f"demo file {path} does not exist")
     if isinstance(recorded_task, str) and recorded_task != task:  # a dexrl file names its task
-        raise ValueError(f"demo file {path} was recorded for task {recorded_task}, not {task}")
+        obs_dim, act_dim = demos[0]["observations"].shape[1], demos[0]["actions"].shape[1]
+        raise ValueError(f"demo file {path} was recorded for task {recorded_task} (observations of size {obs_dim}, "
+                         f"actions of size {act_dim}); task {task} expects {task_cls.obs_dim} and {task_cls.act_dim}")
     for i, d in enumerate(demos):
         obs_dim, act_dim = d["observations"].shape[1], d["actions"].shape[1]
         if (obs_dim, act_dim) != (task_cls.obs_dim, task_cls.act_dim):

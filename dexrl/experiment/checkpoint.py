@@ -7,6 +7,7 @@ from typing import IO, Callable, Optional
 import torch
 
 from .._errors import first_line
+from ..run_folder import checkpoint_name, checkpoints
 
 KEEP = 2  # the newest checkpoints kept; older ones are removed
 
@@ -33,20 +34,10 @@ def write_text_atomically(path: Path, text: str) -> Path:
 
 def save_checkpoint(directory: Path, iteration: int, state: dict) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
-    path = write_atomically(directory / f"iter_{iteration:06d}.pt", lambda f: torch.save(state, f))
-    for old in sorted(directory.glob("iter_*.pt"))[:-KEEP]:
+    path = write_atomically(directory / checkpoint_name(iteration), lambda f: torch.save(state, f))
+    for old in checkpoints(directory)[:-KEEP]:
         old.unlink()
     return path
-
-
-def latest_checkpoint(directory: Path) -> Optional[Path]:
-    found = sorted(Path(directory).glob("iter_*.pt"))
-    return found[-1] if found else None
-
-
-def checkpoint_iteration(path: Path) -> int:
-    """The iteration a checkpoint was written at, from its name."""
-    return int(Path(path).stem.removeprefix("iter_"))
 
 
 def load_checkpoint(path: Path) -> dict:
@@ -55,7 +46,7 @@ def load_checkpoint(path: Path) -> dict:
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # truncated, overwritten or not a checkpoint: torch's errors vary
-        older = [p for p in sorted(path.parent.glob("iter_*.pt")) if p.name < path.name]
+        older = [p for p in checkpoints(path.parent) if p.name < path.name]
         fix = (f"remove it to resume from the one before, {older[-1]}" if older else
                "remove it (and resume=true starts the run afresh), or choose another run folder")
         raise ValueError(f"checkpoint {path} cannot be read ({first_line(e)}): {fix}") from None

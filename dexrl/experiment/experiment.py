@@ -39,8 +39,9 @@ from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, refuse_bad_values, saved_demos_name,
                       thread_checks)
 from ..evaluation import eval_num_envs, evaluate
-from .checkpoint import (checkpoint_iteration, latest_checkpoint, load_checkpoint, save_checkpoint, write_atomically,
-                         write_text_atomically)
+from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, SUMMARY_FILE, checkpoint_iteration,
+                          latest_checkpoint)
+from .checkpoint import load_checkpoint, save_checkpoint, write_atomically, write_text_atomically
 from .run_log import RunLog
 
 SUCCESS_GOAL = 0.9
@@ -115,7 +116,7 @@ def claim_run_folder(run_dir: Path) -> IO:
     crashed run's folder is free for resume=true.
     """
     run_dir.mkdir(parents=True, exist_ok=True)
-    lock = open(run_dir / "run.lock", "w")
+    lock = open(run_dir / LOCK_FILE, "w")
     for _ in range(LOCK_ATTEMPTS):  # dexrl-report probes the lock for an instant: retry past that
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -151,7 +152,7 @@ class Experiment:
         if not cfg.algo.reads_demos():  # the demos group's default is irrelevant: record that there were none
             cfg = replace(cfg, demos=DemosConfig(name="none", source="none"))
         self.cfg, self.run_dir = cfg, Path(run_dir)
-        self.checkpoint_dir = self.run_dir / "checkpoints"
+        self.checkpoint_dir = self.run_dir / CHECKPOINT_DIR
         resume_from = latest_checkpoint(self.checkpoint_dir)
         if resume_from is not None and not cfg.resume:
             raise RunRefused(f"run folder {self.run_dir} already holds checkpoints: pass resume=true to continue "
@@ -166,14 +167,13 @@ class Experiment:
         if self.finished is not None:
             return  # nothing left to do: run() returns the saved summary
         self._lock = claim_run_folder(self.run_dir)
-        config_file = self.run_dir / "config.json"
         if resume_from is None:  # a run in progress from here on (dexrl-report), until its setup fails
-            write_text_atomically(config_file, json.dumps(asdict(cfg), indent=1))
+            self._write_config()
         try:
             self._build(resume_from)
         except BaseException:
             if resume_from is None:
-                config_file.unlink(missing_ok=True)
+                (self.run_dir / CONFIG_FILE).unlink(missing_ok=True)
             self._lock.close()
             raise
 
@@ -204,11 +204,14 @@ class Experiment:
         self.log = RunLog(self.run_dir, cfg.wandb, asdict(cfg), wandb_id)
         if resume_from is not None:  # a fresh run wrote its config.json when it claimed the folder
             self.log.truncate_after(self.iteration)
-            write_text_atomically(self.run_dir / "config.json", json.dumps(asdict(cfg), indent=1))
+            self._write_config()
+
+    def _write_config(self) -> None:
+        write_text_atomically(self.run_dir / CONFIG_FILE, json.dumps(asdict(self.cfg), indent=1))
 
     def _check_same_run(self) -> None:
         """A resumed run must be the same run: only its length and display may change."""
-        config_file = self.run_dir / "config.json"
+        config_file = self.run_dir / CONFIG_FILE
         try:
             saved = json.loads(config_file.read_text())
         except (OSError, ValueError) as e:
@@ -235,7 +238,7 @@ class Experiment:
     def _finished_summary(self) -> Optional[dict]:
         """The saved summary if this run already ended at the requested iteration, else None."""
         try:
-            summary = json.loads((self.run_dir / "summary.json").read_text())
+            summary = json.loads((self.run_dir / SUMMARY_FILE).read_text())
         except (OSError, ValueError):
             return None
         if not isinstance(summary, dict) or summary.get("iterations") != planned_iterations(self.cfg):
@@ -364,8 +367,8 @@ class Experiment:
             "trajectories_per_iter": self.cfg.trajectories_per_iter, "horizon": TASKS[self.cfg.task.name].horizon,
             "versions": package_versions(),
         }
-        write_atomically(self.run_dir / "policy.pt", lambda f: torch.save(self.agent.policy_record(), f))
-        write_text_atomically(self.run_dir / "summary.json", json.dumps(summary, indent=1))
+        write_atomically(self.run_dir / POLICY_FILE, lambda f: torch.save(self.agent.policy_record(), f))
+        write_text_atomically(self.run_dir / SUMMARY_FILE, json.dumps(summary, indent=1))
         self.log.close()
         self.sampler.shutdown()
         self._lock.close()

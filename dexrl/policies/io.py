@@ -7,6 +7,7 @@ from pathlib import Path
 import torch
 from tensordict.nn import TensorDictModule
 
+from ..run_folder import CHECKPOINT_DIR, POLICY_FILE, latest_checkpoint
 from .deterministic_mlp import DeterministicMLP
 from .gaussian_mlp import GaussianMLP, check_sizes, make_actor
 from .mjrl import load_mjrl_policy
@@ -87,8 +88,8 @@ def save_policy(net: Policy, path) -> None:
 
 def _run_folder_policy(run_dir: Path) -> Path:
     """policy.pt, unless a checkpoint is newer (the run resumed for more iterations since): the latest."""
-    final = run_dir / "policy.pt"
-    found = [p for p in (final, *sorted(run_dir.glob("checkpoints/iter_*.pt"))[-1:]) if p.is_file()]
+    final = run_dir / POLICY_FILE
+    found = [p for p in (final, latest_checkpoint(run_dir / CHECKPOINT_DIR)) if p is not None and p.is_file()]
     if found:
         return max(found, key=lambda p: (p.stat().st_mtime_ns, p == final))
     raise FileNotFoundError(f"policy {run_dir} is a folder without policy.pt or checkpoints/iter_*.pt: "

@@ -7,9 +7,10 @@ import yaml
 from .._errors import first_line
 from .evaluations import EPISODES, Evaluation, read_evaluation
 from .grid import GRID_CSV
-from .runs import FAILURE_FILE, Run, Skipped, flag_repeated_seeds, label_variants, read_run
+from ..run_folder import CONFIG_FILE, FAILURE_FILE, SUMMARY_FILE
+from .runs import Run, Skipped, flag_repeated_seeds, label_variants, read_run
 
-RUN_FILES = ("config.json", "summary.json", FAILURE_FILE)
+RUN_FILES = (CONFIG_FILE, SUMMARY_FILE, FAILURE_FILE)
 
 
 def _kind(path: Path) -> str:

@@ -22,13 +22,12 @@ import yaml
 
 from .._errors import first_line
 from ..config import algo_run_settings, completed_algo, recorded_demos_name
+from ..run_folder import CONFIG_FILE, FAILURE_FILE, LOCK_FILE, SUMMARY_FILE
 from .scalars import read_scalars
 
 CURVES = ("train/success_rate", "train/return", "eval/success_rate", "eval/return")
 SUMMARY_NUMBERS = ("iterations", "trajectories_per_iter", "horizon")  # integers >= 0 the report needs
-FAILURE_FILE = "error.txt"  # what a failed sweep job leaves in its folder (dexrl.cli._hydra)
-LOCK_FILE = "run.lock"  # locked by the process that trains the run (dexrl.experiment's claim_run_folder)
-CONFIG_FILES = ("config.json", ".hydra/config.yaml")
+CONFIG_FILES = (CONFIG_FILE, ".hydra/config.yaml")
 VARIANT_SECTIONS = ("task", "algo", "reward")  # a run's settings whose differences make another method
 CONFIG_SECTIONS = (*VARIANT_SECTIONS, "demos")  # mappings in every config dexrl writes
 IDENTITY = ("task.name", "algo.name", "reward.type")  # already in the key
@@ -136,7 +135,7 @@ def _get(tree: dict, dotted: str):
 
 def _read_summary(path: Path) -> tuple[Optional[dict], Optional[str]]:
     """(summary, None), (None, None) if there is none yet, or (None, why it is unusable)."""
-    file = path / "summary.json"
+    file = path / SUMMARY_FILE
     if not file.exists():
         return None, None
     try:
@@ -188,7 +187,7 @@ def _read_config(path: Path) -> tuple[Optional[dict], str]:
 
 def _run_files(path: Path) -> list[Path]:
     """What a run writes in its folder, besides Hydra's own files."""
-    files = [path / "config.json", path / "summary.json", *path.glob("metrics/scalars/**/*.csv"),
+    files = [path / CONFIG_FILE, path / SUMMARY_FILE, *path.glob("metrics/scalars/**/*.csv"),
              *path.glob("checkpoints/*")]
     return [f for f in files if f.is_file()]
 

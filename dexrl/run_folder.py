@@ -1,0 +1,35 @@
+"""What a dexrl run folder holds, by name.
+
+Written by dexrl.experiment (and, for a failed sweep job, dexrl.cli), read by
+dexrl-report, dexrl-eval and resume=true. Names only, no torch: the report
+imports them without the trainer.
+"""
+
+from pathlib import Path
+from typing import Optional
+
+CONFIG_FILE = "config.json"  # the run's typed config, written when the run claims the folder
+SUMMARY_FILE = "summary.json"  # written when the run has ended
+LOCK_FILE = "run.lock"  # locked (flock) by the process that trains the run
+FAILURE_FILE = "error.txt"  # a failed sweep job's error
+POLICY_FILE = "policy.pt"  # the policy at the end of the run
+CHECKPOINT_DIR = "checkpoints"  # iter_<iteration>.pt, the newest few
+
+
+def checkpoint_name(iteration: int) -> str:
+    return f"iter_{iteration:06d}.pt"
+
+
+def checkpoints(directory: Path) -> list[Path]:
+    """A checkpoint folder's checkpoints, oldest first."""
+    return sorted(Path(directory).glob("iter_*.pt"))
+
+
+def latest_checkpoint(directory: Path) -> Optional[Path]:
+    found = checkpoints(directory)
+    return found[-1] if found else None
+
+
+def checkpoint_iteration(path: Path) -> int:
+    """The iteration a checkpoint was written at, from its name."""
+    return int(Path(path).stem.removeprefix("iter_"))
