@@ -10,7 +10,7 @@ dataclasses, so they run from Python without Hydra:
 Their defaults are the paper's DAPG (algo PolicyGradientConfig()), which reads demos.
 """
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, ClassVar, Optional
 
@@ -260,6 +260,11 @@ def thread_checks(cfg) -> list[tuple]:
     if hasattr(cfg, "torch_threads"):
         checks.append((cfg.torch_threads >= 1, "torch_threads", ">= 1", cfg.torch_threads))
     return checks
+
+
+def one_of(key: str, value, choices: Sequence[str]) -> tuple:
+    """The refuse_bad_values check that value is one of choices."""
+    return (value in choices, key, " or ".join(choices), value)
 
 
 def refuse_bad_values(checks: list[tuple]) -> None:

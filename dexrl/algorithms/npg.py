@@ -23,7 +23,7 @@ from torchrl.objectives.value import GAE
 from torchrl.objectives.value.functional import reward2go
 
 from ..collectors import EpisodeStats
-from ..config import PolicyGradientConfig
+from ..config import PolicyGradientConfig, one_of
 from ..losses import DAPGLoss, behaviour_cloning, gaussian_kl, set_normalisation_from_demos
 from ..losses.bc import LOSS_TYPES
 from ..losses.dapg import WEIGHTINGS
@@ -49,13 +49,12 @@ class PolicyGradientAgent:
         """(ok, key, expected, got) for each value of the family."""
         return [
             (cfg.step_size > 0, "algo.step_size", "> 0", cfg.step_size),
-            (cfg.bc_loss in LOSS_TYPES, "algo.bc_loss", " or ".join(LOSS_TYPES), cfg.bc_loss),
-            (cfg.weighting in WEIGHTINGS, "algo.weighting", " or ".join(WEIGHTINGS), cfg.weighting),
-            (cfg.step_rule in STEP_RULES, "algo.step_rule", " or ".join(STEP_RULES), cfg.step_rule),
-            (cfg.cg_init in CG_INITS, "algo.cg_init", " or ".join(CG_INITS), cfg.cg_init),
-            (cfg.cg_stop in CG_STOPS, "algo.cg_stop", " or ".join(CG_STOPS), cfg.cg_stop),
-            (cfg.flat_advantages in FLAT_ADVANTAGES, "algo.flat_advantages", " or ".join(FLAT_ADVANTAGES),
-             cfg.flat_advantages),
+            one_of("algo.bc_loss", cfg.bc_loss, LOSS_TYPES),
+            one_of("algo.weighting", cfg.weighting, WEIGHTINGS),
+            one_of("algo.step_rule", cfg.step_rule, STEP_RULES),
+            one_of("algo.cg_init", cfg.cg_init, CG_INITS),
+            one_of("algo.cg_stop", cfg.cg_stop, CG_STOPS),
+            one_of("algo.flat_advantages", cfg.flat_advantages, FLAT_ADVANTAGES),
             (0 < cfg.gamma <= 1 and 0 <= cfg.gae_lambda <= 1, "algo.gamma/gae_lambda",
              "gamma in (0, 1], gae_lambda in [0, 1]", (cfg.gamma, cfg.gae_lambda)),
             (cfg.lam0 >= 0 and 0 < cfg.lam1 <= 1, "algo.lam0/lam1", "lam0 >= 0, lam1 in (0, 1]", (cfg.lam0, cfg.lam1)),

@@ -24,7 +24,7 @@ from torchrl.data import Bounded
 from torchrl.modules import Actor, AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, ValueOperator
 from torchrl.objectives import SoftUpdate
 
-from ..config import DDPGConfig
+from ..config import DDPGConfig, one_of
 from ..envs import AdroitEnv
 from ..policies import DeterministicMLP, policy_record
 from .critic import QCritic
@@ -65,12 +65,11 @@ class DDPGAgent:
             (cfg.batch_size >= 1, "algo.batch_size", ">= 1", cfg.batch_size),
             (cfg.buffer_size >= cfg.batch_size, "algo.buffer_size", ">= algo.batch_size", cfg.buffer_size),
             (cfg.update_to_data >= 0, "algo.update_to_data", ">= 0", cfg.update_to_data),
-            (cfg.noise in NOISES, "algo.noise", " or ".join(NOISES), cfg.noise),
+            one_of("algo.noise", cfg.noise, NOISES),
             (cfg.noise_sigma >= 0 and cfg.ou_theta >= 0, "algo.noise_sigma/ou_theta", ">= 0",
              (cfg.noise_sigma, cfg.ou_theta)),
             (cfg.ou_dt > 0, "algo.ou_dt", "> 0", cfg.ou_dt),
-            (cfg.per_weights in PER_WEIGHTS, "algo.per_weights", " or ".join(PER_WEIGHTS),
-             cfg.per_weights),
+            one_of("algo.per_weights", cfg.per_weights, PER_WEIGHTS),
             (cfg.actor_l2 >= 0 and cfg.critic_l2 >= 0, "algo.actor_l2/critic_l2", ">= 0", (cfg.actor_l2, cfg.critic_l2)),
             (cfg.per_alpha >= 0 and 0 <= cfg.per_beta <= 1, "algo.per_alpha/per_beta",
              "per_alpha >= 0, per_beta in [0, 1]", (cfg.per_alpha, cfg.per_beta)),

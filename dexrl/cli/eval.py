@@ -20,7 +20,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from ..config import EvalConfig, refuse_bad_values, thread_checks
+from ..config import EvalConfig, one_of, refuse_bad_values, thread_checks
 from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
 from ..evaluation import MAX_EVAL_ENVS, eval_num_envs, evaluate
 from ..policies import load_policy, policy_actor
@@ -36,7 +36,7 @@ def check_eval(cfg: EvalConfig) -> None:
     check_scales(cfg.task.name, cfg.task.mass_scale, cfg.task.size_scale, names=("task.mass_scale", "task.size_scale"))
     checks = [
         (cfg.seed >= 0, "seed", ">= 0", cfg.seed),
-        (cfg.reward.type in REWARDS, "reward.type", " or ".join(REWARDS), cfg.reward.type),
+        one_of("reward.type", cfg.reward.type, REWARDS),
         (cfg.episodes >= 1, "episodes", ">= 1", cfg.episodes),
         (cfg.num_envs >= 0, "num_envs", f">= 0 (0: min(episodes, {MAX_EVAL_ENVS}))", cfg.num_envs),
         (not cfg.video or cfg.render.episodes >= 1, "render.episodes", ">= 1", cfg.render.episodes),
