@@ -194,7 +194,8 @@ class AdroitEnv(EnvBase):
         self._sim.qvel[:] = qvel
         for (field, index), value in values.items():
             self._fields[field][:, index] = value
-        self._scale_objects(np.arange(n), np.stack([r.random(ObjectScaling.draws) for r in self._rngs]))
+        if self.scaling.active:  # drawn only then, so that the generators' streams do not move otherwise
+            self._scale_objects(np.arange(n), np.stack([r.random(ObjectScaling.draws) for r in self._rngs]))
         warnings = self._divergence_warnings()
         self.batch.forward()
         diverged = np.flatnonzero(self._divergence_warnings() > warnings)
