@@ -8,8 +8,11 @@ import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
 
+from shared_data import expert, needs_shared
+
 from dexrl.envs import TASKS, make_env
 from dexrl.envs.rotations import quat2euler, quat2mat
+from dexrl.policies import load_policy
 
 gym.register_envs(gymnasium_robotics)
 V1 = {"door": "AdroitHandDoor-v1", "hammer": "AdroitHandHammer-v1", "pen": "AdroitHandPen-v1",
@@ -70,6 +73,30 @@ def test_matches_gymnasium_v1_from_the_same_state(task):
         assert td["goal_achieved"].item() == (sparse == 10.0)
 
 
+@needs_shared
+@pytest.mark.parametrize("task", list(TASKS))
+def test_goal_flags_match_gymnasium_v1_along_an_experts_episode(task):
+    """Random actions never reach a goal; the released expert does, so its episode compares the per-step
+    goal flag (and the sparse reward) with v1's where they hold, not only where they do not."""
+    g = gym.make(V1[task], reward_type="sparse").unwrapped
+    g.reset(seed=0)  # a start from which the expert reaches the goal on every task (pen's: on half of v1's seeds)
+    env = make_env(task, num_envs=1, reward="sparse", seed=0, threads=1)
+    env.reset()
+    td = env.reset_to_state(**g.get_env_state())
+    net = load_policy(expert(task), env.task.obs_dim, env.task.act_dim)
+    flags = []
+    for _ in range(env.horizon):
+        with torch.no_grad():
+            action = net(td["observation"])[0].clamp(-1, 1)
+        _, sparse, terminated, *_ = g.step(action[0].double().numpy())
+        td = env.step(td.set("action", action))["next"]
+        flags.append(td["goal_achieved"].item())
+        assert flags[-1] == (sparse == 10.0) and td["reward"].item() == float(flags[-1])
+        if terminated:
+            break
+    assert any(flags) and not all(flags)  # the comparison saw both values
+
+
 def test_sparse_reward_is_goal_indicator_and_success_counts_goal_steps():
     env = make_env("door", num_envs=1, reward="sparse", seed=0)
     env.reset()
@@ -96,8 +123,9 @@ def test_same_seed_same_trajectories_other_seed_differs():
     c = drive(make_env("relocate", 4, seed=8), random_actions(make_env("relocate", 4), 30))
     assert torch.equal(a["observation"], b["observation"]) and torch.equal(a["reward"], b["reward"])
     assert not torch.equal(a["observation"][:, 0], c["observation"][:, 0])
-    # each simulation has its own randomisation
-    assert not torch.allclose(a["observation"][0, 0], a["observation"][1, 0])
+    # each simulation has its own randomisation: their first observations differ before any action
+    first = make_env("relocate", 4, seed=7).reset()["observation"]
+    assert all(not torch.equal(first[i], first[j]) for i in range(4) for j in range(i))
 
 
 def test_episodes_do_not_depend_on_num_envs():
@@ -106,7 +134,8 @@ def test_episodes_do_not_depend_on_num_envs():
     two = drive(make_env("door", 2, seed=5, threads=1), actions[:, :2])
     three = drive(make_env("door", 3, seed=5, threads=1), actions)
     assert torch.equal(two["observation"], three["observation"][:2])
-    assert not torch.equal(three["observation"][2], three["observation"][1])
+    fresh = make_env("door", 3, seed=5, threads=1).reset()["observation"]
+    assert not torch.equal(fresh[2], fresh[1])  # the third simulation draws its own door, not a copy
 
 
 @pytest.mark.parametrize("task,horizon", [("relocate", 200), ("door", 200), ("hammer", 200), ("pen", 100)])
@@ -165,6 +194,31 @@ def test_partial_reset_keeps_the_others_running():
             assert length == 100 if not terminated[i, end] else length <= 100
     drops = out["terminated"][..., 0]
     assert (out["reward"][..., 0][drops] < -4).all()  # the -5 drop penalty
+    # the others run on untouched: the first k simulations alone, without the others' resets, step alike
+    actions = random_actions(env, 230, seed=2)
+    for k in (1, 2, 3):
+        alone = drive(make_env("pen", num_envs=k, seed=0), actions[:, :k])
+        assert torch.equal(alone["observation"], out["observation"][:k])
+
+
+def test_a_finished_simulation_redraws_its_randomisation_and_object_scales():
+    """Partial reset: simulation k's new episode draws a fresh door (and object scale) from the spec's
+    ranges; the others' fields stay."""
+    env = make_env("door", num_envs=3, seed=0, mass_scale=[0.5, 1.5], threads=1)
+    frame = env.batch.model.body("frame").id
+    td = env.reset()
+    door, mass = env._fields["body_pos"][:, frame].copy(), env.mass_scales.copy()
+    env.step_count[0] = env.horizon - 1  # simulation 0 ends its episode at the next step, the others do not
+    td = env.step_and_maybe_reset(td.set("action", torch.zeros(3, 28)))[1]
+    assert env.step_count.tolist() == [0, 1, 1]
+    assert (env._fields["body_pos"][0, frame] != door[0]).all() and (env.mass_scales[0] != mass[0])
+    np.testing.assert_array_equal(env._fields["body_pos"][1:, frame], door[1:])
+    np.testing.assert_array_equal(env.mass_scales[1:], mass[1:])
+    low, high = np.array([SPEC_RANDOMISATION["door"]["body_pos", "frame", i] for i in range(3)]).T
+    assert ((low <= env._fields["body_pos"][0, frame]) & (env._fields["body_pos"][0, frame] <= high)).all()
+    assert 0.5 <= env.mass_scales[0] <= 1.5
+    env.reset()
+    assert not np.allclose(env.mass_scales, mass)  # and a full reset draws every scale anew
 
 
 # ../shared/spec/ADROIT.md, "Initial-state randomisation": (field, body or site, component) -> (low, high)

@@ -152,7 +152,8 @@ def test_not_an_mjrl_policy(tmp_path):
 def test_policy_loader_getattr_only_on_variable_functions(tmp_path):
     bad = tmp_path / "getattr.pickle"
     bad.write_bytes(b"cbuiltins\ngetattr\n(S'abc'\nS'upper'\ntR.")
-    with pytest.raises(ValueError, match="getattr"):
+    with pytest.raises(ValueError, match=r"getattr\.pickle: pickle calls getattr on something other than "
+                                         r"torch\._C\._VariableFunctions"):
         load_mjrl_policy(bad)
 
 
