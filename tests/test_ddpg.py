@@ -390,7 +390,9 @@ def test_deterministic_actor_ignores_exploration_and_has_a_policy_file(tmp_path)
     loaded = load_policy(tmp_path / "p.pt", 4, 2)
     obs = torch.randn(3, 4)
     assert torch.equal(loaded(obs), net(obs)) and loaded(obs).abs().max() <= 1
-    td = policy_actor(loaded)(TensorDict(observation=obs, batch_size=[3]))
-    assert torch.equal(td["action"], net(obs))
+    for mode in (ExplorationType.DETERMINISTIC, ExplorationType.RANDOM):  # RANDOM: dexrl-eval stochastic=true
+        with set_exploration_type(mode):
+            td = policy_actor(loaded)(TensorDict(observation=obs, batch_size=[3]))
+        assert torch.equal(td["action"], net(obs)), mode
     with pytest.raises(ValueError, match="outputs actions of size 2, the task expects 28"):
         load_policy(tmp_path / "p.pt", 4, 28)

@@ -76,9 +76,9 @@ def run_cli(*args, cwd=REPO, **kw):
 def test_bad_config_is_refused_at_start(tmp_path):
     out = f"hydra.run.dir={tmp_path}/run"
     typo = run_cli("algo.stepsize=0.1", out)
-    assert typo.returncode != 0 and "stepsize" in typo.stderr
+    assert typo.returncode != 0 and "Key 'stepsize' not in 'PolicyGradientConfig'" in typo.stderr  # Hydra's
     wrong_type = run_cli("algo.step_size=big", out)
-    assert wrong_type.returncode != 0 and "step_size" in wrong_type.stderr
+    assert wrong_type.returncode != 0 and "Value 'big' of type 'str' could not be converted to Float" in wrong_type.stderr
     negative = run_cli("algo.step_size=-1", out)
     assert negative.returncode == 2 and "dexrl: error: algo.step_size must be > 0, got -1.0" in negative.stderr
     task = run_cli("task=drawer", out)
@@ -182,8 +182,11 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
     assert (run / "policy.pt").is_file() and list((run / "checkpoints").glob("iter_*.pt"))
     rows = (run / "metrics" / "scalars" / "eval" / "success_rate.csv").read_text().splitlines()
     assert len(rows) == (3 if algo != "bc" else 1)  # iteration 0 (after BC) and every iteration
-    if algo != "bc":
-        assert (run / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().count("\n") == 2
+    assert summary["final_success_rate"] == float(rows[-1].split(",")[1])  # the last evaluation's
+    train = run / "metrics" / "scalars" / "train" / "success_rate.csv"
+    sampled = [tuple(map(float, r.split(","))) for r in train.read_text().splitlines()] if algo != "bc" else []
+    assert len(sampled) == (2 if algo != "bc" else 0)
+    assert summary["iterations_to_90"] == next((int(i) for i, s in sampled if s >= 0.9), None)
 
 
 @needs_shared
@@ -237,6 +240,10 @@ def test_a_resumed_run_keeps_the_update_threads_it_started_with(tmp_path):
     assert seen == [1] and resumed.env.batch.nthread == 2
     state = load_checkpoint(tmp_path / "run" / "checkpoints" / "iter_000002.pt")
     assert state["update_threads"] == 1
+    Experiment(composed(*base, "iterations=2", "threads=1"), tmp_path / "whole").run()
+    assert metrics(tmp_path / "run") == metrics(tmp_path / "whole")
+    a, b = (torch.load(tmp_path / r / "policy.pt", weights_only=True)["state_dict"] for r in ("run", "whole"))
+    assert all(torch.equal(a[k], b[k]) for k in a)
 
 
 def test_a_write_cut_short_leaves_the_old_file_whole(tmp_path):
