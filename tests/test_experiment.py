@@ -78,7 +78,8 @@ def test_bad_config_is_refused_at_start(tmp_path):
     typo = run_cli("algo.stepsize=0.1", out)
     assert typo.returncode != 0 and "Key 'stepsize' not in 'PolicyGradientConfig'" in typo.stderr  # Hydra's
     wrong_type = run_cli("algo.step_size=big", out)
-    assert wrong_type.returncode != 0 and "Value 'big' of type 'str' could not be converted to Float" in wrong_type.stderr
+    assert wrong_type.returncode != 0
+    assert "Value 'big' of type 'str' could not be converted to Float" in wrong_type.stderr
     negative = run_cli("algo.step_size=-1", out)
     assert negative.returncode == 2 and "dexrl: error: algo.step_size must be > 0, got -1.0" in negative.stderr
     task = run_cli("task=drawer", out)
