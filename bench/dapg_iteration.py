@@ -92,8 +92,8 @@ def main(argv=None) -> None:
                                                for name, seconds in part_seconds.items()))
     print(f"\nmedian over {len(rows)} iterations (torch threads: {torch.get_num_threads()} sampling, "
           f"{ex.update_threads} update):")
-    print(f"| whole iteration (s) | sampling (s) | update + value fit (s) | pure simulation (s) | ratio |")
-    print(f"|---|---|---|---|---|")
+    print("| whole iteration (s) | sampling (s) | update + value fit (s) | pure simulation (s) | ratio |")
+    print("|---|---|---|---|---|")
     print(f"| {med[0]:.2f} | {med[1]:.2f} | {med[2]:.2f} | {med[3]:.2f} | {statistics.median(ratios):.3f} |")
 
 

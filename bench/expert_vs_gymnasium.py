@@ -14,7 +14,6 @@ from pathlib import Path
 
 import gymnasium as gym
 import gymnasium_robotics
-import numpy as np
 import torch
 
 from dexrl.envs import TASKS, make_env

@@ -2,7 +2,7 @@
 
 import os
 from pathlib import Path
-from typing import IO, Callable, Optional
+from typing import IO, Callable
 
 import torch
 
