@@ -34,6 +34,7 @@ from pathlib import Path
 
 from dexrl.config import run_name
 from dexrl.report.scalars import read_scalars
+from dexrl.run_folder import SUMMARY_FILE
 
 REPO = Path(__file__).resolve().parents[1]
 EXPERTS = Path(os.environ.get("DEXRL_SHARED", REPO.parent / "shared")) / "demos" / "hand_dapg" / "policies"
@@ -98,7 +99,7 @@ def mean_scalar(run: Path, name: str) -> float:
 
 
 def table_line(run: Path, algo: str, reward: str, demos: str, seed: int) -> str:
-    s = json.loads((run / "summary.json").read_text())
+    s = json.loads((run / SUMMARY_FILE).read_text())
     n = lambda key: "∞" if s[key] is None else str(s[key])  # noqa: E731
     grad = mean_scalar(run, "time/ddpg_gradient_steps_per_s")
     return (f"| {algo} | {reward} | {demos} | {seed} | {n('iterations_to_90')} | {n('iterations_to_90_eval')} "

@@ -96,6 +96,8 @@ def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):
     assert p.returncode == 2 and "skip must be >= 0 (leading steps left out of both returns), got -1" in p.stderr
     p = run("dexrl.cli.demos", "replay", "task=door", f"path={bad}", "threads=-1", cwd=tmp_path)
     assert p.returncode == 2 and "threads must be >= 0 (0: all cores), got -1" in p.stderr  # before the file is read
+    p = run("dexrl.cli.demos", "replay", "task=door", f"path={bad}", "task.size_scale=1.2", cwd=tmp_path)
+    assert p.returncode == 2 and "task.size_scale must be 1 for door, got 1.2" in p.stderr  # likewise
 
 
 @needs_shared

@@ -97,7 +97,7 @@ def test_demos_whose_flags_or_final_observation_do_not_fit_are_not_written(tmp_p
     rng = np.random.default_rng(1)
     for key, value, message in [
         ("terminations", np.array(False), r"demo 0: terminations and truncations must have shape \(4,\); "
-                                          r"got \(\) and \(\)"),
+                                          r"got \(\)$"),
         ("truncations", np.zeros(3, bool), r"demo 0: terminations and truncations must have shape \(4,\); "
                                            r"got \(4,\) and \(3,\)"),
         ("final_observation", np.zeros(38), r"demo 0: expected a final_observation of size 39; got shape \(38,\)"),

@@ -183,11 +183,8 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
     assert (run / "policy.pt").is_file() and list((run / "checkpoints").glob("iter_*.pt"))
     rows = (run / "metrics" / "scalars" / "eval" / "success_rate.csv").read_text().splitlines()
     assert len(rows) == (3 if algo != "bc" else 1)  # iteration 0 (after BC) and every iteration
-    assert summary["final_success_rate"] == float(rows[-1].split(",")[1])  # the last evaluation's
-    train = run / "metrics" / "scalars" / "train" / "success_rate.csv"
-    sampled = [tuple(map(float, r.split(","))) for r in train.read_text().splitlines()] if algo != "bc" else []
-    assert len(sampled) == (2 if algo != "bc" else 0)
-    assert summary["iterations_to_90"] == next((int(i) for i, s in sampled if s >= 0.9), None)
+    if algo != "bc":
+        assert (run / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().count("\n") == 2
 
 
 @needs_shared

@@ -1,9 +1,10 @@
 """dexrl-demos COMMAND key=value...: work with demonstration files.
 
-  dexrl-demos replay task=door path=SOURCE [skip=0] [threads=0]
+  dexrl-demos replay task=door path=SOURCE [skip=0] [threads=0] [task.mass_scale=1] [task.size_scale=1]
       replay each demo's actions from its recorded initial state; print recorded
       return, replayed return and their ratio per demo, then the median ratio as
-      the last line (skip: leading steps left out of both returns). SOURCE: a
+      the last line (skip: leading steps left out of both returns; the scales: the
+      object's, as in training). SOURCE: a
       hand_dapg pickle, a dexrl or Minari HDF5 file, or a Minari dataset id
       (D4RL/door/human-v2, looked up in $DEXRL_DATA_DIR, $MINARI_DATASETS_PATH,
       ~/.minari/datasets).
@@ -31,6 +32,7 @@ from ..config import GenerateConfig, ReplayConfig, refuse_bad_values, thread_che
 from ..demos import HDF5_SUFFIXES, check_replayable, load_demos, save_demos
 from ..demos.generate import GenerateResult, GenerationFailed, generate
 from ..demos.replay import replay_demos
+from ..envs import check_scales
 from ._hydra import CONF_DIR, friendly_errors, register_configs
 
 
@@ -39,6 +41,8 @@ def _replay(cfg) -> None:
     config: ReplayConfig = OmegaConf.to_object(cfg)
     refuse_bad_values([(config.skip >= 0, "skip", ">= 0 (leading steps left out of both returns)", config.skip),
                        *thread_checks(config)])
+    check_scales(config.task.name, config.task.mass_scale, config.task.size_scale,
+                 names=("task.mass_scale", "task.size_scale"))
     demos = load_demos(config.path, config.task.name)
     check_replayable(demos, config.path, config.task.name)
     shortest = min(len(d["actions"]) for d in demos)

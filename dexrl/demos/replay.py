@@ -52,6 +52,7 @@ def replay_actions(task: str, demos: list[dict], reward: str = "shaped", source:
     terminated where the task terminates (a dropped pen); the steps after a shorter demo's
     end hold zero actions. Actions are clipped to [-1, 1], which is what the env applies.
     """
+    check_replayable(demos, source, task)  # before one simulation per demo is built
     env = make_env(task, num_envs=len(demos), reward=reward, seed=0, **env_options)
     td = reset_to_demo_states(env, demos, source)
     lengths = torch.tensor([len(d["actions"]) for d in demos])

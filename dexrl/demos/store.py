@@ -98,8 +98,8 @@ def _episode_arrays(demo: dict, i: int, task_cls) -> dict[str, Any]:
         trunc[-1] = not term[-1]
     trunc = np.asarray(trunc, bool)
     if term.shape != (t,) or trunc.shape != (t,):
-        raise ValueError(f"{where}: terminations and truncations must have shape ({t},); got {term.shape} and "
-                         f"{trunc.shape}")
+        got = f"{term.shape} and {trunc.shape}" if demo.get("truncations") is not None else f"{term.shape}"
+        raise ValueError(f"{where}: terminations and truncations must have shape ({t},); got {got}")
     final = final.reshape(task_cls.obs_dim)
     init = demo.get("init_state_dict") or {}
     init = {k: np.asarray(v, np.float64) for k, v in init.items()}

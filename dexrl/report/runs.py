@@ -22,7 +22,7 @@ import yaml
 
 from .._errors import first_line
 from ..config import algo_run_settings, completed_algo, recorded_demos_name
-from ..run_folder import CONFIG_FILE, FAILURE_FILE, LOCK_FILE, SUMMARY_FILE
+from ..run_folder import CHECKPOINT_DIR, CONFIG_FILE, FAILURE_FILE, LOCK_FILE, SUMMARY_FILE
 from .scalars import read_scalars
 
 CURVES = ("train/success_rate", "train/return", "eval/success_rate", "eval/return")
@@ -188,7 +188,7 @@ def _read_config(path: Path) -> tuple[Optional[dict], str]:
 def _run_files(path: Path) -> list[Path]:
     """What a run writes in its folder, besides Hydra's own files."""
     files = [path / CONFIG_FILE, path / SUMMARY_FILE, *path.glob("metrics/scalars/**/*.csv"),
-             *path.glob("checkpoints/*")]
+             *path.glob(f"{CHECKPOINT_DIR}/*")]
     return [f for f in files if f.is_file()]
 
 
