@@ -33,9 +33,9 @@ class ReplayResult:
         return float(np.median(self.ratios))
 
 
-def reset_to_demo_states(env: AdroitEnv, demos: list[dict], source: str = "the demonstrations") -> TensorDictBase:
-    """env, one simulation per demo, reset to each demo's recorded initial state (qpos, qvel, task fields)."""
-    check_replayable(demos, source, env.task_name)
+def reset_to_demo_states(env: AdroitEnv, demos: list[dict]) -> TensorDictBase:
+    """env, one simulation per demo, reset to each demo's recorded initial state (qpos, qvel, task fields;
+    demos that check_replayable passed)."""
     states = [d["init_state_dict"] for d in demos]
     fields = {k: np.stack([s[k] for s in states]) for k in env.task.state_fields}
     return env.reset_to_state(np.stack([s["qpos"] for s in states]), np.stack([s["qvel"] for s in states]), **fields)
@@ -54,7 +54,7 @@ def replay_actions(task: str, demos: list[dict], reward: str = "shaped", source:
     """
     check_replayable(demos, source, task)  # before one simulation per demo is built
     env = make_env(task, num_envs=len(demos), reward=reward, seed=0, **env_options)
-    td = reset_to_demo_states(env, demos, source)
+    td = reset_to_demo_states(env, demos)
     lengths = torch.tensor([len(d["actions"]) for d in demos])
     steps = int(lengths.max())
     actions = torch.zeros(len(demos), steps, env.task.act_dim)
