@@ -16,7 +16,7 @@ from PIL import Image
 from shared_data import expert, needs_shared
 
 from dexrl.cli._hydra import CONF_DIR, register_configs
-from dexrl.cli.eval import run_eval, run_grid
+from dexrl.cli.eval import load_actor, run_eval, run_grid
 from dexrl.config import EvalConfig, GridConfig, TaskConfig
 from dexrl.envs import make_env
 from dexrl.experiment import Experiment
@@ -99,14 +99,18 @@ def test_sampled_evaluation_follows_the_seed(tmp_path):
     policy = tmp_path / "door_policy.pt"
     save_policy(GaussianMLP(39, 28, [8]), policy)
 
-    def returns(seed):
-        cfg = EvalConfig(task=TaskConfig("door"), policy=str(policy), episodes=2, seed=seed, stochastic=True,
-                         threads=1)
-        return [e["return"] for e in run_eval(cfg, tmp_path / f"seed{seed}")["per_episode"]]
+    def config(seed):
+        return EvalConfig(task=TaskConfig("door"), policy=str(policy), episodes=2, seed=seed, stochastic=True,
+                          threads=1)
+
+    def returns(seed, actor=None):
+        return [e["return"] for e in run_eval(config(seed), tmp_path / f"seed{seed}", actor)["per_episode"]]
 
     first = returns(0)
     torch.manual_seed(123)  # whatever torch's state was, the seed decides the action noise
     assert returns(0) == first and returns(1) != first
+    actor = load_actor(config(0))  # read once, as dexrl-eval does for its video, grid and evaluation
+    assert returns(1, actor) != first and returns(0, actor) == first
 
 
 def test_bad_grid_and_video_settings_are_refused(tmp_path):

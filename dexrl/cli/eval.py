@@ -50,18 +50,26 @@ def check_eval(cfg: EvalConfig) -> None:
                 check_scales(cfg.task.name, mass, size, ("grid.mass", "grid.size"))
 
 
-def _setup(cfg: EvalConfig):
-    """Checked values, torch's threads and seed (sampled actions follow cfg.seed); the policy file's
-    actor, its sizes checked against the task's."""
+def load_actor(cfg: EvalConfig):
+    """Checked values and torch's threads; the policy file's actor, its sizes checked against the task's."""
     check_eval(cfg)
     torch.set_num_threads(cfg.torch_threads)
-    torch.manual_seed(cfg.seed)
     task = TASKS[cfg.task.name]
     return policy_actor(load_policy(cfg.policy, task.obs_dim, task.act_dim))
 
 
-def run_eval(cfg: EvalConfig, out_dir: Path) -> dict:
-    actor = _setup(cfg)
+def _seeded(cfg: EvalConfig, actor):
+    """actor (loaded by load_actor if None), torch seeded so that sampled actions follow cfg.seed in
+    each of the video, the grid and the evaluation alike."""
+    actor = load_actor(cfg) if actor is None else actor
+    torch.manual_seed(cfg.seed)
+    return actor
+
+
+def run_eval(cfg: EvalConfig, out_dir: Path, actor=None) -> dict:
+    """Success and return of cfg.episodes episodes; writes episodes.json. actor: load_actor's, if the
+    caller has it already."""
+    actor = _seeded(cfg, actor)
     num_envs = eval_num_envs(cfg.episodes, cfg.num_envs)
     env = make_env(cfg.task.name, num_envs=num_envs, reward=cfg.reward.type, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
@@ -88,9 +96,9 @@ def _grid_axes(cfg: EvalConfig) -> tuple[list[float], list[float]]:
             cfg.grid.size or [_fixed("task.size_scale", cfg.task.size_scale)])
 
 
-def run_grid(cfg: EvalConfig, out_dir: Path) -> list[dict]:
+def run_grid(cfg: EvalConfig, out_dir: Path, actor=None) -> list[dict]:
     """Success on every grid.mass x grid.size scaling; writes robustness.csv and robustness.png."""
-    actor = _setup(cfg)
+    actor = _seeded(cfg, actor)
     masses, sizes = _grid_axes(cfg)
     cells = robustness_grid(cfg.task.name, actor, masses, sizes, cfg.episodes, seed=cfg.seed, reward=cfg.reward.type,
                             threads=cfg.threads, num_envs=cfg.num_envs, stochastic=cfg.stochastic)
@@ -98,11 +106,11 @@ def run_grid(cfg: EvalConfig, out_dir: Path) -> list[dict]:
     return cells
 
 
-def run_video(cfg: EvalConfig, out_dir: Path) -> list[dict]:
+def run_video(cfg: EvalConfig, out_dir: Path, actor=None) -> list[dict]:
     """render.episodes videos as video_<k>.mp4: with the mean action, the evaluation's first episodes (same
     seed: simulation k starts as the evaluation's does); with stochastic=true, other draws of the noise."""
     r = cfg.render
-    actor = _setup(cfg)
+    actor = _seeded(cfg, actor)
     env = make_env(cfg.task.name, num_envs=r.episodes, reward=cfg.reward.type, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
     return record_episodes(env, actor, out_dir, width=r.width, height=r.height, camera=r.camera, fps=r.fps,
@@ -113,18 +121,18 @@ def run_video(cfg: EvalConfig, out_dir: Path) -> list[dict]:
 def _main(cfg) -> None:
     config: EvalConfig = OmegaConf.to_object(cfg)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
-    check_eval(config)  # all of it, before the video (if any) is filmed
+    actor = load_actor(config)  # every check, and the policy file read once, before the video (if any) is filmed
     if config.video:
-        for v in run_video(config, out_dir):
+        for v in run_video(config, out_dir, actor):
             print(f"video={v['path']} success={v['success']} length={v['length']}")
     if config.grid.mass or config.grid.size:
-        cells = run_grid(config, out_dir)
+        cells = run_grid(config, out_dir, actor)
         for c in cells:
             print(f"mass_scale={c['mass_scale']:g} size_scale={c['size_scale']:g} "
                   f"success_rate={c['success_rate']:.4f}")
         print(f"success_rate={statistics.fmean(c['success_rate'] for c in cells):.4f}")
         return
-    result = run_eval(config, out_dir)
+    result = run_eval(config, out_dir, actor)
     print(f"mean_return={result['mean_return']:.2f}")
     print(f"success_rate={result['success_rate']:.4f}")
 
