@@ -133,9 +133,10 @@ def test_bc_candidates_keeps_the_clone_whose_rollouts_score_best():
 @needs_shared
 @pytest.mark.parametrize("cg_stop", ["absolute", "relative"])
 def test_the_absolute_cg_stop_sees_mjrls_gradient_scale(cg_stop):
-    """mjrl's DAPG: all_adv = 1e-2 [A / std(A), λ0 λ1^k 1], g = ∇ mean over RL and demo samples of
-    log π · all_adv. With cg_stop=absolute (its fixed r·r < 1e-10 test) NPG receives that gradient;
-    with the relative stop, DAPGLoss's own scale (sums over the RL samples' count), 1 / c times it."""
+    """mjrl's DAPG: all_adv = 1e-2 [A / std(A), λ0 λ1^k 1], g = sample_coef ∇ mean over RL and demo
+    samples of log π · all_adv, sample_coef = (n_rl + n_demo) / n_rl. With cg_stop=absolute (its fixed
+    r·r < 1e-10 test) NPG receives that gradient; with the relative stop, DAPGLoss's own scale (sums over
+    the RL samples' count), 100 times it."""
     torch.manual_seed(0)
     demos = load_demos(DOOR_DEMOS, "door")[:2]
     env = make_env("door", num_envs=2, reward="shaped", seed=0, threads=1)
@@ -153,7 +154,8 @@ def test_the_absolute_cg_stop_sees_mjrls_gradient_scale(cg_stop):
     log_prob = torch.cat([agent.actor.get_dist(td.select("observation").clone()).log_prob(td["action"])
                           for td in (rl, demo)])
     params = list(agent.policy.parameters())
-    mjrl = torch.cat([g.flatten() for g in torch.autograd.grad((log_prob * all_adv).mean(), params)])
+    sample_coef = all_adv.shape[0] / rl.batch_size[0]
+    mjrl = sample_coef * torch.cat([g.flatten() for g in torch.autograd.grad((log_prob * all_adv).mean(), params)])
     received = []
     take_step = agent.optimizer.step
 
@@ -163,6 +165,5 @@ def test_the_absolute_cg_stop_sees_mjrls_gradient_scale(cg_stop):
 
     agent.optimizer.step = step
     agent.update(batch)
-    n_rl, n_demo = rl.batch_size[0], demo.batch_size[0]
-    scale = 1.0 if cg_stop == "absolute" else 1 / (1e-2 * n_rl / (n_rl + n_demo))
+    scale = 1.0 if cg_stop == "absolute" else 100.0
     torch.testing.assert_close(received[0], mjrl * scale, rtol=1e-4, atol=1e-9)

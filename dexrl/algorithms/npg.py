@@ -158,10 +158,10 @@ class PolicyGradientAgent:
         losses = self.loss(inputs)
         objective = -(losses["loss_pg"] + losses["loss_demo"])
         if self.cfg.cg_stop == "absolute" and "demo" in inputs.keys():
-            # mjrl's DAPG takes 1e-2 x the mean over RL and demo samples together, where DAPGLoss divides by
-            # the RL samples' count; its absolute CG test sees that scale (the normalized step does not)
-            n_rl, n_demo = rl.batch_size[0], self.demos.batch_size[0]
-            objective = objective * (1e-2 * n_rl / (n_rl + n_demo))
+            # mjrl's DAPG scales every advantage by 1e-2 and its mean over RL and demo samples together by
+            # (n_rl + n_demo) / n_rl: 1e-2 x DAPGLoss's sums over the RL samples' count. Its absolute CG test
+            # sees that scale (the normalized step does not)
+            objective = objective * 1e-2
         with torch.no_grad():
             old_loc, old_scale = (t.detach() for t in self.policy(rl["observation"]))
 
