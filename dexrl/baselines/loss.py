@@ -9,7 +9,7 @@ Terms, each sent to one network only:
   loss_l2_value      critic_l2 / 2 × Σ θ_critic²                                -> critic
 Targets come from the target networks (delay_actor and delay_value), which
 SoftUpdate moves. A batch from the prioritized memory carries "priority_weight"
-w = (p / p_min)^-β, which weights the actor and both critic terms: by default as
+w = (p^α / p_min^α)^-β, which weights the actor and both critic terms: by default as
 torchrl's reduction Σ w · loss / Σ w, their relative sizes within the batch;
 with weights_mean=True as Schaul et al.'s mean(w · loss), which also shrinks
 the whole batch's terms by mean(w) (beside the unweighted L2 terms).

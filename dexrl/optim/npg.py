@@ -4,7 +4,7 @@ TorchRL has no natural-gradient optimizer, so this one is generic: it works on
 any list of parameters, any objective and any KL, and knows nothing about
 policies or tensordicts. One call to :meth:`NaturalGradient.step`:
 
-1. g = ∇θ objective (or a flat gradient you computed, e.g. DAPG's g_aug),
+1. g = ∇θ objective (DAPG's: its augmented objective, eq. 6; or a flat gradient given directly),
 2. Fisher-vector products F v = ∇²θ KL(π_old ‖ π_θ) · v + damping · v
    (Hessian-vector products of the mean KL by double back-prop),
 3. x ≈ F⁻¹ g by conjugate gradient,

@@ -57,7 +57,7 @@ def policy_from_record(record: dict, path="policy", obs_dim: int | None = None, 
         malformed.append("state_dict (expected a mapping of names to tensors)")
     if malformed:
         raise ValueError(f"policy file {path} ({kind}) has malformed {', '.join(malformed)} "
-                         "(sizes: integers >= 1; hidden_sizes: a non-empty list of them)")
+                         "(sizes: integers >= 1; hidden_sizes: a non-empty list of them; min_log_std: a finite number)")
     check_sizes(path, record["obs_dim"], record["act_dim"], obs_dim, act_dim)
     if kind == FORMAT:
         net = GaussianMLP(record["obs_dim"], record["act_dim"], hidden, min_log_std=record["min_log_std"])
