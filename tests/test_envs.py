@@ -170,6 +170,26 @@ def test_the_samplers_first_episodes_start_where_a_fresh_envs_reset_does():
     torch.testing.assert_close(batch["observation"][:, 0], fresh["observation"], rtol=0, atol=0)
 
 
+def test_a_calls_later_rounds_start_the_same_episodes_whatever_the_policy():
+    """Pen, 4 simulations, 12 episodes in 3 rounds: a noisy policy drops the pen twice in some rounds (one
+    more reset each), a calm one never does; the episodes start alike all the same."""
+    from torchrl.envs.utils import ExplorationType
+
+    from dexrl.collectors import EpisodeSampler
+    from dexrl.policies import GaussianMLP, make_actor
+
+    def sampled(exploration):
+        torch.manual_seed(0)
+        env = make_env("pen", 4, seed=3, threads=1)
+        actor = make_actor(GaussianMLP(env.task.obs_dim, env.task.act_dim))
+        return EpisodeSampler(env, actor, 12, exploration=exploration).sample()
+
+    noisy, calm = sampled(ExplorationType.RANDOM), sampled(ExplorationType.DETERMINISTIC)
+    ends = lambda b: b["next", "done"][..., 0].sum(1)  # noqa: E731  # ends per row, masked successors' too
+    assert (ends(noisy) == 2).any() and (ends(calm) == 1).all()
+    torch.testing.assert_close(noisy["observation"][:, 0], calm["observation"][:, 0], rtol=0, atol=0)
+
+
 def test_partial_reset_keeps_the_others_running():
     env = make_env("pen", num_envs=4, seed=0)
     out = drive(env, random_actions(env, 230, seed=2))
@@ -364,6 +384,11 @@ def test_recorded_states_that_do_not_fit_are_refused_by_name():
         env.reset_to_state(np.zeros(nq + 1), np.zeros(nv), board_pos=np.zeros(3))
     with pytest.raises(ValueError, match=r"hammer: a recorded state needs board_pos besides qpos and qvel"):
         env.reset_to_state(np.zeros(nq), np.zeros(nv))
+    with pytest.raises(ValueError, match=r"hammer has no state field\(s\) \['nail_pos'\]; expected board_pos "
+                                         r"\(and, not read, target_pos\)"):
+        env.reset_to_state(np.zeros(nq), np.zeros(nv), board_pos=np.zeros(3), nail_pos=np.zeros(3))
+    with pytest.raises(ValueError, match=r"door has no state field\(s\) \['board_pos'\]; expected door_body_pos$"):
+        make_env("door", threads=1).reset_to_state(np.zeros(30), np.zeros(30), board_pos=np.zeros(3))
     with pytest.raises(ValueError, match=r"hammer: recorded state board_pos must have shape \(3,\) or \(2, 3\)"):
         env.reset_to_state(np.zeros(nq), np.zeros(nv), board_pos=np.zeros(2))
     with pytest.raises(ValueError, match=r"hammer: recorded state qvel has non-finite values"):

@@ -6,6 +6,16 @@ runs one horizon, so each row holds one complete episode from its first step
 another, which is masked out). Nothing carries over between batches: the
 sampler's only state is the env's and torch's generators, which makes a
 resumed run continue exactly.
+
+A masked-out successor that ends too (a pen dropped twice in one round) makes
+one more reset, and so one more draw from that simulation's generator; so that
+the starts of a call's later rounds do not follow from how the policy's
+episodes ended, each round after the first starts where the one before would
+have left the generators without that: two resets on from its own start (its
+start, and its end's partial reset). Two policies sampled from fresh envs of
+one seed thus start the same episodes. After a call the generators stay where
+its last round left them, so that runs of one round per call (the defaults)
+reproduce as recorded before this rule.
 """
 
 import math
@@ -98,6 +108,10 @@ class EpisodeSampler:
         """
         rounds = []
         for k in range(self.rounds):
+            if k:
+                self.env.set_rng_state(start)
+                self.env.skip_reset_draws(2)  # the last round's start and its end's reset (module docstring)
+            start = self.env.rng_state()
             episodes = next(self._batches)[: self.episodes - k * self.env.num_envs]
             episodes["mask"] = first_episode_mask(episodes["next", "done"][..., 0])
             rounds.append(episodes)

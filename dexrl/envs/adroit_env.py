@@ -4,8 +4,8 @@ All simulations live in one `mujoco.batch.Batch`, which steps them on MuJoCo's
 own thread pool (C threads, no GIL) and exposes every simulation's fields as one
 (num_envs, ...) array. Observations, rewards and goal flags are computed by the
 task as vectorised numpy over those arrays, so the step has no per-simulation
-Python. Randomised model fields (body_pos, site_pos, body_quat and, with
-variations, mass and size) are expanded per simulation.
+Python. The model fields a reset writes (the task's randomised ones and, with
+variations, the object's mass and size) are expanded per simulation.
 
 Each step's output carries, besides observation/reward/done flags:
 ``goal_achieved`` (goal holds at this step), ``goal_steps`` (running count in
@@ -37,7 +37,6 @@ FRAME_SKIP = 5
 REWARDS = ("shaped", "sparse")
 _DIVERGENCE = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                                 mujoco.mjtWarning.mjWARN_BADQVEL)]
-_RANDOMISED_FIELDS = ("body_pos", "site_pos", "body_quat")
 
 
 def check_task(task: str) -> str:
@@ -94,8 +93,9 @@ class AdroitEnv(EnvBase):
 
         self._sim = SimArrays(**{f: self.batch.bind(f) for f in SimArrays.__dataclass_fields__})
         self._ctrl, self._time = self.batch.bind("ctrl"), self.batch.bind("time")
-        fields = _RANDOMISED_FIELDS + (SCALED_FIELDS if self.scaling.active else ())
-        self._fields = {f: self.batch.expand(f) for f in dict.fromkeys(fields)}
+        fields = [f for f, *_ in self.task.randomisation] + [f for f, _ in self.task.state_fields.values()]
+        fields += SCALED_FIELDS if self.scaling.active else ()
+        self._fields = {f: self.batch.expand(f) for f in dict.fromkeys(fields)}  # the fields resets write
         lo, hi = model.actuator_ctrlrange.T
         self._act_mid, self._act_rng = (lo + hi) / 2.0, (hi - lo) / 2.0
         self._draws = len(self.task.randomisation) + ObjectScaling.draws
@@ -133,6 +133,11 @@ class AdroitEnv(EnvBase):
 
     def rng_state(self) -> list[dict]:
         return [r.bit_generator.state for r in self._rngs]
+
+    def skip_reset_draws(self, resets: int = 1) -> None:
+        """Move every simulation's generator on by `resets` resets' draws, as if each had been reset that often."""
+        for r in self._rngs:
+            r.random(self._draws * resets)
 
     def set_rng_state(self, states: list[dict]) -> None:
         if len(states) != self.num_envs:
@@ -178,8 +183,9 @@ class AdroitEnv(EnvBase):
         n, model, task = self.num_envs, self.batch.model, self.task
         unknown = set(fields) - set(task.state_fields) - set(task.derived_state_keys)
         if unknown:
-            raise ValueError(f"{self.task_name} has no state field(s) {sorted(unknown)}; "
-                             f"expected {sorted(task.state_fields)}")
+            derived = f" (and, not read, {', '.join(task.derived_state_keys)})" if task.derived_state_keys else ""
+            raise ValueError(f"{self.task_name} has no state field(s) {sorted(unknown)}; expected "
+                             f"{', '.join(task.state_fields)}{derived}")
         missing = [key for key in task.state_fields if key not in fields]
         if missing:
             raise ValueError(f"{self.task_name}: a recorded state needs {', '.join(missing)} besides qpos and qvel "
