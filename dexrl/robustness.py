@@ -1,8 +1,11 @@
 """A policy's success over a grid of the manipulated object's mass and size scalings.
 
 Every cell is a fresh env with the same seed: each cell's episodes start from the
-same initial states, and only the object differs.
+same initial states, and only the object differs (with stochastic=True, the
+action noise is drawn afresh from torch seeded with the seed in every cell too).
 """
+
+import torch
 
 from .envs import make_env
 from .evaluation import eval_num_envs, evaluate
@@ -19,6 +22,7 @@ def robustness_grid(task: str, actor, masses: list[float], sizes: list[float], e
         for size in sizes:
             env = make_env(task, eval_num_envs(episodes, num_envs), reward, seed=seed, threads=threads,
                            mass_scale=float(mass), size_scale=float(size))
+            torch.manual_seed(seed)
             stats = evaluate(env, actor, episodes, stochastic=stochastic)
             cells.append({"mass_scale": float(mass), "size_scale": float(size), "success_rate": stats.success_rate,
                           "mean_return": stats.mean_return, "episodes": episodes})

@@ -21,6 +21,7 @@ from dexrl.config import EvalConfig, GridConfig, TaskConfig
 from dexrl.envs import make_env
 from dexrl.experiment import Experiment
 from dexrl.policies import GaussianMLP, make_actor, save_policy
+from dexrl.robustness import robustness_grid
 from dexrl.video import caption, record_episodes
 
 REPO = Path(__file__).resolve().parents[1]
@@ -111,6 +112,12 @@ def test_sampled_evaluation_follows_the_seed(tmp_path):
     assert returns(0) == first and returns(1) != first
     actor = load_actor(config(0))  # read once, as dexrl-eval does for its video, grid and evaluation
     assert returns(1, actor) != first and returns(0, actor) == first
+
+
+def test_a_stochastic_grid_draws_the_same_noise_in_every_cell():
+    actor = make_actor(GaussianMLP(39, 28, [8]))
+    twins = robustness_grid("door", actor, [1.0, 1.0], [1.0], episodes=2, threads=1, stochastic=True)
+    assert twins[0]["mean_return"] == twins[1]["mean_return"]
 
 
 def test_bad_grid_and_video_settings_are_refused(tmp_path):
