@@ -211,6 +211,26 @@ def test_a_run_from_plain_python_keeps_an_offline_wandb_run_across_a_resume(tmp_
 
 
 @needs_shared
+def test_a_failed_run_lets_go_of_its_wandb_run_and_folder_for_the_next_in_the_process(tmp_path):
+    """A sweep's jobs may share one process: after one fails, the next logs into its own W&B run."""
+    first, second = tmp_path / "first", tmp_path / "second"
+    failing = Experiment(composed("algo=npg", "iterations=2", *TINY, "wandb=true"), first)
+
+    def update(batch):
+        raise RuntimeError("the update broke")
+
+    failing.agent.update = update
+    with pytest.raises(RuntimeError, match="the update broke"):
+        failing.run()
+    claim_run_folder(first).close()  # released
+    summary = Experiment(composed("algo=npg", "iterations=1", *TINY, "wandb=true"), second).run()
+    assert summary["iterations"] == 1
+    (run,) = (second / "wandb").glob("offline-run-*")
+    assert run.name.rsplit("-", 1)[1] != failing.log.wandb_id
+    assert (run / f"run-{run.name.rsplit('-', 1)[1]}.wandb").stat().st_size > 0
+
+
+@needs_shared
 def test_clone_candidates_are_scored_on_rollouts_that_count_as_env_steps(tmp_path):
     run = tmp_path / "run"
     summary = Experiment(composed("algo=dapg", "algo.bc_candidates=3", "iterations=1", *TINY), run).run()

@@ -174,6 +174,8 @@ class Experiment:
         except BaseException:
             if resume_from is None:
                 (self.run_dir / CONFIG_FILE).unlink(missing_ok=True)
+            if getattr(self, "log", None) is not None:  # set up last: only a resume's CSV cut fails after it
+                self.log.close(failed=True)
             self._lock.close()
             raise
 
@@ -318,8 +320,18 @@ class Experiment:
         return self.sampler.sample(None if observe is None else lambda episodes: self._learning(observe, episodes))
 
     def run(self) -> dict:
+        """Train to the planned iteration and write the summary. If anything fails on the way, the run's
+        W&B run is finished as failed and its folder released (what is written stays), then the error
+        goes on: the next run in this process (a sweep's next job) starts afresh."""
         if self.finished is not None:
             return self.finished
+        try:
+            return self._train()
+        except BaseException:
+            self._release(failed=True)
+            raise
+
+    def _train(self) -> dict:
         cfg = self.cfg
         if not self.started:
             start = time.perf_counter()
@@ -369,7 +381,11 @@ class Experiment:
         }
         write_atomically(self.run_dir / POLICY_FILE, lambda f: torch.save(self.agent.policy_record(), f))
         write_text_atomically(self.run_dir / SUMMARY_FILE, json.dumps(summary, indent=1))
-        self.log.close()
+        self._release()
+        return summary
+
+    def _release(self, failed: bool = False) -> None:
+        """Close the logs (the W&B run marked failed if so), the sampler and the run folder's lock."""
+        self.log.close(failed)
         self.sampler.shutdown()
         self._lock.close()
-        return summary

@@ -52,8 +52,8 @@ class RunLog:
             # as torchrl's CSVLogger writes them; atomically, so a crash here loses no checkpointed row
             write_atomically(path, lambda f: csv.writer(f, lineterminator="\n").writerows(rows), mode="w")
 
-    def close(self) -> None:
+    def close(self, failed: bool = False) -> None:
         for fd in self.csv.experiment.files.values():
             fd.close()
         if self.wandb is not None:
-            self.wandb.experiment.finish()
+            self.wandb.experiment.finish(exit_code=1 if failed else 0)
