@@ -5,6 +5,7 @@ dexrl-report, dexrl-eval and resume=true. Names only, no torch: the report
 imports them without the trainer.
 """
 
+import math
 from pathlib import Path
 from typing import Optional
 
@@ -33,3 +34,14 @@ def latest_checkpoint(directory: Path) -> Optional[Path]:
 def checkpoint_iteration(path: Path) -> int:
     """The iteration a checkpoint was written at, from its name."""
     return int(Path(path).stem.removeprefix("iter_"))
+
+
+def scalar_line(line: str) -> Optional[tuple[int, float]]:
+    """(step, value) of a metric file's line as torchrl's CSVLogger writes it ("step,value"), or None
+    for a blank or malformed one (cut off by a run still writing, or damaged by a crash)."""
+    try:
+        step, value = line.split(",")
+        step_f, value_f = float(step), float(value)
+    except ValueError:
+        return None
+    return (int(step_f), value_f) if math.isfinite(step_f) else None

@@ -231,6 +231,19 @@ def test_a_failed_run_lets_go_of_its_wandb_run_and_folder_for_the_next_in_the_pr
 
 
 @needs_shared
+def test_a_metrics_line_damaged_by_a_crash_is_dropped_on_resume(tmp_path):
+    run = tmp_path / "run"
+    Experiment(composed("algo=npg", "iterations=1", "checkpoint_every=1", *TINY), run).run()
+    success = run / "metrics" / "scalars" / "train" / "success_rate.csv"
+    with open(success, "ab") as f:
+        f.write(b"2,0.5\n\x00\x00\x00")  # a row past the checkpoint, then a tail a power cut zero-filled
+    with pytest.warns(UserWarning, match=re.escape(f"{success}: dropped 1 damaged line(s) on resume")):
+        Experiment(composed("algo=npg", "iterations=2", "checkpoint_every=1", "resume=true", *TINY), run).run()
+    assert [line.split(",")[0] for line in success.read_text().splitlines()] == ["1", "2"]
+    assert success.read_text().splitlines()[1] != "2,0.5"  # the resumed iteration's own row
+
+
+@needs_shared
 def test_clone_candidates_are_scored_on_rollouts_that_count_as_env_steps(tmp_path):
     run = tmp_path / "run"
     summary = Experiment(composed("algo=dapg", "algo.bc_candidates=3", "iterations=1", *TINY), run).run()

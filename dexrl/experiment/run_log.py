@@ -4,13 +4,14 @@ On resume, CSV rows written after the checkpoint being resumed are dropped, so
 the files read as if the run had never stopped.
 """
 
-import csv
 import os
+import warnings
 from pathlib import Path
 from typing import Optional
 
 from torchrl.record.loggers.csv import CSVLogger
 
+from ..run_folder import scalar_line
 from .checkpoint import write_atomically
 
 
@@ -45,12 +46,17 @@ class RunLog:
             self.wandb.experiment.log({k: float(v) for k, v in metrics.items()}, step=step)
 
     def truncate_after(self, step: int) -> None:
-        """Drop CSV rows logged after `step` (work lost with a crash, redone on resume)."""
+        """Drop CSV rows logged after `step` (work lost with a crash, redone on resume), and lines a crash
+        damaged (a warning names the file)."""
         for path in self.scalars_dir.rglob("*.csv"):
-            with open(path, newline="") as f:
-                rows = [r for r in csv.reader(f) if r and int(float(r[0])) <= step]
-            # as torchrl's CSVLogger writes them; atomically, so a crash here loses no checkpointed row
-            write_atomically(path, lambda f: csv.writer(f, lineterminator="\n").writerows(rows), mode="w")
+            lines = [line for line in path.read_text(errors="replace").splitlines() if line.strip()]
+            parsed = [scalar_line(line) for line in lines]
+            damaged = sum(p is None for p in parsed)
+            if damaged:
+                warnings.warn(f"{path}: dropped {damaged} damaged line(s) on resume", stacklevel=2)
+            kept = "".join(f"{line}\n" for line, p in zip(lines, parsed) if p is not None and p[0] <= step)
+            # atomically, so a crash here loses no checkpointed row
+            write_atomically(path, lambda f: f.write(kept), mode="w")
 
     def close(self, failed: bool = False) -> None:
         for fd in self.csv.experiment.files.values():

@@ -1,7 +1,8 @@
 """A metric file as torchrl's CSVLogger writes it: one "step,value" line per logged value."""
 
-import math
 from pathlib import Path
+
+from ..run_folder import scalar_line
 
 
 def read_scalars(path: Path) -> tuple[dict[int, float], int]:
@@ -15,13 +16,9 @@ def read_scalars(path: Path) -> tuple[dict[int, float], int]:
     for line in lines:
         if not line.strip():
             continue
-        try:
-            step, value = line.split(",")
-            step_f, value_f = float(step), float(value)
-            if not math.isfinite(step_f):
-                raise ValueError(step)
-        except ValueError:
+        parsed = scalar_line(line)
+        if parsed is None:
             dropped += 1
             continue
-        values[int(step_f)] = value_f
+        values[parsed[0]] = parsed[1]
     return dict(sorted(values.items())), dropped
