@@ -52,7 +52,7 @@ class EvalConfig:
     """dexrl-eval: roll out a policy with its mean action."""
 
     task: TaskConfig = field(default_factory=TaskConfig)
-    policy: str = "???"  # a dexrl policy/checkpoint or an mjrl pickle
+    policy: str = "???"  # a dexrl policy file, checkpoint or run folder, or an mjrl pickle
     episodes: int = 100
     seed: int = 0
     reward: RewardConfig = field(default_factory=RewardConfig)  # reward=shaped|sparse, as in training
@@ -80,7 +80,7 @@ class GenerateConfig:
     """dexrl-demos generate: successful episodes of an expert's mean action plus uniform action noise."""
 
     task: TaskConfig = field(default_factory=lambda: TaskConfig("hammer"))
-    policy: str = "???"  # a dexrl policy/checkpoint or an mjrl pickle
+    policy: str = "???"  # a dexrl policy file, checkpoint or run folder, or an mjrl pickle
     episodes: int = 25  # successful episodes kept
     noise: float = 0.1  # U[-noise, noise] added to each actuator at each step, in noise_units
     noise_units: str = "actuator"  # actuator: its own units (rad, m; the paper); action: the normalized action

@@ -231,6 +231,29 @@ def test_a_failed_run_lets_go_of_its_wandb_run_and_folder_for_the_next_in_the_pr
 
 
 @needs_shared
+def test_a_run_extended_then_cut_off_is_no_longer_finished_at_its_first_length(tmp_path):
+    """A run ended at 1, resumed for 3 and cut off before its next checkpoint: a sweep asking for 1 again
+    ends it at 1 once more (config and summary agree, the report counts it), not with the stale summary."""
+    from dexrl.report.runs import read_run
+
+    run = tmp_path / "run"
+    Experiment(composed("algo=npg", "iterations=1", "checkpoint_every=5", *TINY), run).run()
+    extended = Experiment(composed("algo=npg", "iterations=3", "checkpoint_every=5", "resume=true", *TINY), run)
+
+    def update(batch):
+        raise RuntimeError("cut off")
+
+    extended.agent.update = update
+    with pytest.raises(RuntimeError, match="cut off"):
+        extended.run()
+    assert json.loads((run / "config.json").read_text())["iterations"] == 3 and not read_run(run).finished
+    again = Experiment(composed("algo=npg", "iterations=1", "checkpoint_every=5", "resume=true", *TINY), run)
+    assert again.finished is None
+    assert again.run()["iterations"] == 1
+    assert json.loads((run / "config.json").read_text())["iterations"] == 1 and read_run(run).finished
+
+
+@needs_shared
 def test_a_metrics_line_damaged_by_a_crash_is_dropped_on_resume(tmp_path):
     run = tmp_path / "run"
     Experiment(composed("algo=npg", "iterations=1", "checkpoint_every=1", *TINY), run).run()

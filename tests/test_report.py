@@ -16,7 +16,7 @@ from dexrl.report.figures import method_colors
 from dexrl.report.grid import write_grid
 from dexrl.experiment.experiment import claim_run_folder
 from dexrl.report.html import _video
-from dexrl.report.runs import read_run
+from dexrl.report.runs import Skipped, read_run
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -227,6 +227,8 @@ def test_a_run_resumed_for_more_iterations_is_in_progress_not_finished(tmp_path)
     resumed = read_run(run)
     assert not resumed.finished
     assert (resumed.iterations_done, resumed.iterations_planned) == (120, 150)
+    (run / "error.txt").write_text("the update broke\n\nTraceback ...")  # the resumed run failed in a sweep
+    assert read_run(run) == Skipped(run, "failed: the update broke")
 
 
 def test_curves_are_the_mean_and_spread_over_seeds(sweep):

@@ -1,6 +1,6 @@
 """dexrl-eval task=door policy=PATH episodes=100: success of a policy's mean action.
 
-Accepts a dexrl policy file or run checkpoint, or a released mjrl pickle. Ends
+Accepts a dexrl policy file, run checkpoint or run folder, or a released mjrl pickle. Ends
 its output with ``success_rate=<fraction>``; writes the per-episode results to
 episodes.json in its run folder.
 

@@ -1,6 +1,6 @@
 """One training run: setup in a fixed order, then the iteration loop.
 
-    seed -> env -> demos (checked against the env) -> agent -> sampler -> log -> checkpoint (resume?)
+    seed -> demos (checked against the task) -> envs -> agent -> sampler -> checkpoint (resume?) -> log
     per iteration: sample `trajectories_per_iter` whole episodes, update, evaluate every
     `eval.every` iterations, log, checkpoint; at the end summary.json.
 
@@ -11,8 +11,9 @@ sees Hydra: it takes an ExperimentConfig and a run folder.
 
 resume=true continues from the latest checkpoint, starts afresh in a folder
 without one, and returns the saved summary, doing nothing, of a run that already
-ended at the requested iteration: a re-run sweep skips finished runs. A run
-resumed with a larger `iterations` continues exactly; it keeps the evaluation its
+ended at the requested iteration (and was not resumed for another length since):
+a re-run sweep skips finished runs. A run resumed with a larger `iterations`
+continues exactly; it keeps the evaluation its
 shorter run ended with, so where that end was not a multiple of `eval.every` its
 later evaluations draw other episodes than a run asked for the full length at once.
 A smaller `iterations` than the run has reached is refused.
@@ -135,7 +136,7 @@ def package_versions() -> dict[str, str]:
 
 
 def missing_demos_hint(task: str, path: str) -> str:
-    """Where else demonstrations for `task` can come from (hand_dapg released door's human demos only)."""
+    """Where else demonstrations for `task` can come from: an expert's, or Minari's human ones."""
     if Path(path).suffix.lower() in HDF5_SUFFIXES:
         hint = f"make it from an expert with `dexrl-demos generate task={task} policy=<expert> out={path}`"
     else:
@@ -211,8 +212,8 @@ class Experiment:
     def _write_config(self) -> None:
         write_text_atomically(self.run_dir / CONFIG_FILE, json.dumps(asdict(self.cfg), indent=1))
 
-    def _check_same_run(self) -> None:
-        """A resumed run must be the same run: only its length and display may change."""
+    def _saved_config(self) -> dict:
+        """The run folder's config.json, which a resumed run must match."""
         config_file = self.run_dir / CONFIG_FILE
         try:
             saved = json.loads(config_file.read_text())
@@ -223,6 +224,11 @@ class Experiment:
                              "there") from None
         if not isinstance(saved, dict):
             raise RunRefused(f"resume=true in {self.run_dir}, but its config {config_file} is not a JSON object")
+        return saved
+
+    def _check_same_run(self) -> None:
+        """A resumed run must be the same run: only RESUMABLE_CHANGES (its length, threads, display) may change."""
+        saved = self._saved_config()
         now = json.loads(json.dumps(asdict(self.cfg)))
         if isinstance(saved.get("algo"), dict):  # settings added since: the run had their defaults
             saved["algo"] = json.loads(json.dumps(completed_algo(saved["algo"])))
@@ -246,6 +252,8 @@ class Experiment:
         if not isinstance(summary, dict) or summary.get("iterations") != planned_iterations(self.cfg):
             return None
         self._check_same_run()
+        if self._saved_config().get("iterations") != self.cfg.iterations:
+            return None  # resumed for another length since that end, and cut off: the folder's run has not ended
         return summary
 
     def _load_demos(self) -> Optional[list[dict]]:

@@ -220,16 +220,16 @@ def read_run(path: Path) -> Union[Run, Skipped]:
     summary, broken = _read_summary(path)
     if broken:
         return Skipped(path, broken)
-    failure = path / FAILURE_FILE
-    if summary is None and failure.is_file():
-        message = (failure.read_text(errors="replace").splitlines() or ["(no message)"])[0]
-        return Skipped(path, f"failed: {message}")
     config, why = _read_config(path)
     not_mappings = [k for k in CONFIG_SECTIONS if config is not None and not isinstance(config.get(k, {}), dict)]
     if not_mappings:
         return Skipped(path, f"its config's {', '.join(not_mappings)} is not a mapping")
     if summary is not None and _planned(config or {}) not in (None, summary["iterations"]):
         summary = None  # resume=true with more iterations: the summary is of the run's earlier end
+    failure = path / FAILURE_FILE
+    if summary is None and failure.is_file():
+        message = (failure.read_text(errors="replace").splitlines() or ["(no message)"])[0]
+        return Skipped(path, f"failed: {message}")
     fields = {"task": "task.name", "algo": "algo.name", "reward": "reward.type", "seed": "seed"}
     identity = {k: (summary or {}).get(k, _get(config or {}, dotted)) for k, dotted in fields.items()}
     missing = [k for k, v in identity.items() if v is None]
