@@ -143,6 +143,17 @@ def test_table_one_has_the_known_medians_spreads_and_hours(report):
     assert "| door | DAPG (sp, expert demos) | 1 | 0: 12 | 13 | 0.50 | 0 | – |" in md
 
 
+def test_a_summary_without_the_mean_policys_n_shows_it_unknown_not_never(tmp_path):
+    from dexrl.report.table import median, table_rows
+
+    run = write_run(tmp_path, "door", "dapg", "sparse", 0, n=30, train=[0.5] * 100)
+    summary = json.loads((run / "summary.json").read_text())
+    del summary["iterations_to_90_eval"]  # optional in a summary written by other tools
+    (run / "summary.json").write_text(json.dumps(summary))
+    (row,) = table_rows([read_run(run)])
+    assert row.n == [30.0] and row.n_eval == [] and np.isnan(median(row.n_eval))  # "–", not ∞
+
+
 def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
     result, out = report
     reasons = {s.path.parts[-2]: s.reason for s in result.skipped}

@@ -94,7 +94,8 @@ def table_rows(runs: list[Run]) -> list[Row]:
         s = run.summary
         row.seeds.append(run.seed)
         row.n.append(_n(s["iterations_to_90"]))
-        row.n_eval.append(_n(s.get("iterations_to_90_eval")))
+        if "iterations_to_90_eval" in s:  # null: never; absent (a summary not from dexrl): not known
+            row.n_eval.append(_n(s["iterations_to_90_eval"]))
         row.hours.append(robot_hours(row.n[-1], s["trajectories_per_iter"], s["horizon"]))
         if isinstance(s.get("final_success_rate"), (int, float)):
             row.final_success.append(float(s["final_success_rate"]))
