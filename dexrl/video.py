@@ -69,17 +69,21 @@ def record_episodes(env: AdroitEnv, actor, out_dir: Path, width: int = 640, heig
         raise ValueError(f"task {env.task_name} has no camera {camera!r}; its cameras: {', '.join(cameras)} "
                          "('' for the free camera)")
     _check_backend()
-    renderers = [mujoco.Renderer(m, height, width) for m in models]
-    frames = [[] for _ in range(n)]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / f"video_{i}.mp4" for i in range(n)]
+    renderers, writers = [], []
     success, length, live = np.zeros(n, bool), np.zeros(n, int), np.ones(n, bool)
 
     def shoot(i: int, step: int) -> None:
+        """Simulation i's frame, captioned, straight into its video: no episode is held in memory."""
         renderer = renderers[i]
-        renderer.update_scene(env.sim_model_data(i)[1], camera=camera if camera else -1)
+        renderer.update_scene(env.sim_model_data(i, models[i])[1], camera=camera if camera else -1)
         renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
-        frames[i].append(caption(renderer.render(), step, horizon, bool(success[i])))
+        writers[i].append_data(caption(renderer.render(), step, horizon, bool(success[i])))
 
     try:
+        renderers += [mujoco.Renderer(m, height, width) for m in models]
+        writers += [imageio.get_writer(p, fps=fps, codec="libx264", macro_block_size=16) for p in paths]
         for i in range(n):
             shoot(i, 0)
         mode = ExplorationType.RANDOM if stochastic else ExplorationType.DETERMINISTIC
@@ -98,12 +102,6 @@ def record_episodes(env: AdroitEnv, actor, out_dir: Path, width: int = 640, heig
     finally:
         for renderer in renderers:
             renderer.close()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    videos = []
-    for i in range(n):
-        path = out_dir / f"video_{i}.mp4"
-        with imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=16) as writer:
-            for frame in frames[i]:
-                writer.append_data(frame)
-        videos.append({"path": path, "success": bool(success[i]), "length": int(length[i])})
-    return videos
+        for writer in writers:
+            writer.close()
+    return [{"path": p, "success": bool(s), "length": int(k)} for p, s, k in zip(paths, success, length)]

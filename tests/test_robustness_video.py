@@ -134,6 +134,9 @@ def test_bad_grid_and_video_settings_are_refused(tmp_path):
         record_episodes(make_env("door"), actor, tmp_path, width=100)
     camera = eval_cli("task=door", f"policy={policy}", "video=true", "render.camera=top", f"hydra.run.dir={tmp_path}/c")
     assert camera.returncode == 2 and "task door has no camera 'top'; its cameras: fixed, vil_camera" in camera.stderr
+    narrow = eval_cli("task=door", f"policy={policy}", "video=true", "render.height=100", f"hydra.run.dir={tmp_path}/h")
+    assert narrow.returncode == 2 and ("dexrl-eval: error: render.height must be a positive multiple of 16 "
+                                       "(H.264 blocks), got 100") in narrow.stderr
     no_episodes = eval_cli("task=door", f"policy={policy}", "video=true", "episodes=0", f"hydra.run.dir={tmp_path}/z")
     assert no_episodes.returncode == 2 and "dexrl-eval: error: episodes must be >= 1, got 0" in no_episodes.stderr
     assert not list(tmp_path.glob("**/*.mp4")) and not list(tmp_path.glob("**/robustness.*"))

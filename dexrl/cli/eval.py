@@ -40,6 +40,9 @@ def check_eval(cfg: EvalConfig) -> None:
         (cfg.episodes >= 1, "episodes", ">= 1", cfg.episodes),
         (cfg.num_envs >= 0, "num_envs", f">= 0 (0: min(episodes, {MAX_EVAL_ENVS}))", cfg.num_envs),
         (not cfg.video or cfg.render.episodes >= 1, "render.episodes", ">= 1", cfg.render.episodes),
+        *[(not cfg.video or (v >= 16 and v % 16 == 0), f"render.{k}", "a positive multiple of 16 (H.264 blocks)", v)
+          for k, v in (("width", cfg.render.width), ("height", cfg.render.height))],
+        (not cfg.video or cfg.render.fps >= 1, "render.fps", ">= 1", cfg.render.fps),
         *thread_checks(cfg),
     ]
     refuse_bad_values(checks)

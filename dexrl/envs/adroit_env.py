@@ -273,9 +273,12 @@ class AdroitEnv(EnvBase):
         return TensorDict(out, batch_size=self.batch_size)
 
     # -- rendering -------------------------------------------------------------
-    def sim_model_data(self, sim: int = 0) -> tuple[mujoco.MjModel, mujoco.MjData]:
-        """Simulation sim's model and forwarded data, e.g. for mujoco.Renderer."""
-        model = self.batch.get_model(sim)
+    def sim_model_data(self, sim: int = 0, model: Optional[mujoco.MjModel] = None
+                       ) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """Simulation sim's model and forwarded data, e.g. for mujoco.Renderer. model: its model from an
+        earlier call, reused (a copy of the whole model each time costs more than the data; it changes
+        only at a reset)."""
+        model = self.batch.get_model(sim) if model is None else model
         data = self.batch.get_data(sim)
         mujoco.mj_forward(model, data)
         return model, data
