@@ -229,6 +229,9 @@ def test_demo_transitions_survive_a_full_buffer():
     assert stored["is_demo"].tolist() == [True] * 3 + [False] * 5
     memory.extend(transitions(range(8, 20), False))  # more than the ring at once: the newest 5, from slot 6 on
     assert memory.buffer.storage[: len(memory)]["observation"][:, 0].tolist() == [100, 101, 102, 17, 18, 19, 15, 16]
+    for k in (20, 21, 22):  # torchrl's one-at-a-time add keeps to the ring too
+        memory.buffer.add(transitions([k], False)[0])
+    assert memory.buffer.storage[: len(memory)]["observation"][:, 0].tolist() == [100, 101, 102, 22, 18, 19, 20, 21]
 
 
 def test_priorities_come_from_td_errors_and_demos_keep_their_bonus():
