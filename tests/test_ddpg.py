@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 from shared_data import DOOR_DEMOS, needs_shared
 from tensordict import TensorDict
@@ -71,7 +72,7 @@ def test_bad_ddpg_values_are_refused_before_work():
         validate(composed("algo=ddpg", "algo.ou_dt=0"))
     with pytest.raises(ValueError, match="algo.per_weights must be mean or normalised, got 'sum'"):
         validate(composed("algo=ddpgfd", "algo.per_weights=sum"))
-    with pytest.raises(Exception, match="taau"):
+    with pytest.raises(ConfigCompositionException, match="Could not override 'algo.taau'"):
         composed("algo=ddpg", "algo.taau=0.1")
 
 

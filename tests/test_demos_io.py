@@ -338,6 +338,7 @@ def test_minari_download_then_found(tmp_path, monkeypatch):
     rng = np.random.default_rng(5)
     monkeypatch.delenv("DEXRL_DATA_DIR", raising=False)
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))  # not a real ~/.minari with the dataset already
 
     def download_dataset(dataset_id, force_download=False):
         make_minari(tmp_path, dataset_id, [minari_episode(rng, 2)])

@@ -190,6 +190,41 @@ def test_a_calls_later_rounds_start_the_same_episodes_whatever_the_policy():
     torch.testing.assert_close(noisy["observation"][:, 0], calm["observation"][:, 0], rtol=0, atol=0)
 
 
+def test_an_episode_that_ends_early_is_scored_up_to_its_end_only():
+    """Row 0 ends at step 2 (a dropped pen) and its masked successor at 4; row 1 runs to the horizon."""
+    from tensordict import TensorDict
+
+    from dexrl.collectors import episode_stats, first_episode_mask
+
+    col = lambda rows, dtype=torch.float32: torch.tensor(rows, dtype=dtype)[..., None]  # noqa: E731
+    done = col([[0, 1, 0, 1], [0, 0, 0, 1]], torch.bool)
+    nxt = TensorDict(done=done, reward=col([[1.0, 2.0, 10.0, 20.0], [1.0, 1.0, 1.0, 1.0]]),
+                     success=col([[0, 1, 0, 0], [0, 0, 1, 1]], torch.bool),
+                     goal_steps=col([[0, 1, 0, 0], [0, 0, 1, 2]], torch.int64), batch_size=[2, 4])
+    batch = TensorDict(next=nxt, batch_size=[2, 4])
+    batch["mask"] = first_episode_mask(done[..., 0])
+    assert batch["mask"].tolist() == [[True, True, False, False], [True] * 4]
+    stats = episode_stats(batch)
+    assert stats.returns.tolist() == [3.0, 4.0] and stats.lengths.tolist() == [2, 4]
+    assert stats.success.tolist() == [True, True] and stats.goal_steps.tolist() == [1, 2]
+    assert stats.success_rate == 1.0 and stats.mean_return == 3.5
+
+
+def test_a_last_round_with_fewer_episodes_than_simulations_keeps_only_those():
+    from dexrl.collectors import EpisodeSampler
+    from dexrl.policies import GaussianMLP, make_actor
+
+    env = make_env("door", 4, seed=1, threads=1)
+    sampler = EpisodeSampler(env, make_actor(GaussianMLP(env.task.obs_dim, env.task.act_dim)), 5)
+    batch = sampler.sample()
+    assert batch.batch_size == torch.Size([5, 200]) and sampler.env_steps_per_call == 2 * 4 * 200
+    fresh = make_env("door", 4, seed=1, threads=1)
+    fresh.reset()
+    fresh.skip_reset_draws(1)  # round 2 starts two reset draws on: the first round's start and end
+    second = fresh.reset()
+    torch.testing.assert_close(batch["observation"][4, 0], second["observation"][0], rtol=0, atol=0)
+
+
 def test_partial_reset_keeps_the_others_running():
     env = make_env("pen", num_envs=4, seed=0)
     out = drive(env, random_actions(env, 230, seed=2))

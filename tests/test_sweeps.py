@@ -50,6 +50,7 @@ def test_launcher_configs_compose(launcher, target, threads):
 
 
 def test_threads_come_from_the_launchers_variable(monkeypatch):
+    monkeypatch.delenv("DEXRL_THREADS", raising=False)  # as outside a sweep job
     assert OmegaConf.to_object(composed()).threads == 0
     monkeypatch.setenv("DEXRL_THREADS", "3")
     assert OmegaConf.to_object(composed()).threads == 3
