@@ -14,6 +14,7 @@ from shared_data import DOOR_DEMOS, needs_shared
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import Actor, ValueOperator
+from torchrl.objectives import SoftUpdate
 
 from dexrl.baselines import DDPGfDLoss, ReplayMemory, episode_transitions
 from dexrl.baselines.critic import QCritic
@@ -24,6 +25,7 @@ from dexrl.cli._hydra import CONF_DIR, register_configs
 from dexrl.cli.eval import run_eval
 from dexrl.config import DDPGConfig, EvalConfig, TaskConfig
 from dexrl.demos import load_demos, save_demos
+from dexrl.envs import make_env
 from dexrl.experiment import Experiment
 from dexrl.experiment.experiment import validate
 from dexrl.policies import DeterministicMLP, load_policy, policy_actor
@@ -74,6 +76,39 @@ def test_bad_ddpg_values_are_refused_before_work():
         validate(composed("algo=ddpgfd", "algo.per_weights=sum"))
     with pytest.raises(ConfigCompositionException, match="Could not override 'algo.taau'"):
         composed("algo=ddpg", "algo.taau=0.1")
+
+
+def test_a_non_finite_loss_skips_the_gradient_step_and_changes_nothing():
+    from dexrl.baselines.ddpg import DDPGAgent
+    from dexrl.collectors import EpisodeSampler
+
+    torch.manual_seed(0)
+    env = make_env("door", 2, seed=0, threads=1)
+    agent = DDPGAgent(DDPGConfig(hidden_sizes=[8], batch_size=4, update_to_data=0.01), env)
+    batch = EpisodeSampler(env, agent.actor, 2).sample()
+    batch["next", "reward"][:] = float("nan")  # every transition's TD target is NaN
+    before = copy.deepcopy(agent.loss.state_dict())
+    with pytest.warns(UserWarning, match=r"4 of 4 DDPG gradient steps skipped \(non-finite loss or gradient\)"):
+        metrics = agent.update(batch)
+    assert (metrics["ddpg/skipped"], metrics["ddpg/gradient_steps"], agent.gradient_steps) == (4.0, 0.0, 0)
+    after = agent.loss.state_dict()
+    assert all(torch.equal(before[k], after[k]) for k in before)  # networks and their targets alike
+    assert not agent.actor_optimizer.state and not agent.critic_optimizer.state
+
+
+@needs_shared
+def test_demo_transitions_carry_the_runs_reward_not_the_recorded_one():
+    """DDPGfD's demos are replayed with the run's reward: sparse, the goal flag of each replayed step."""
+    from dexrl.baselines.demo_episodes import replay_demo_episodes
+    from dexrl.demos.replay import replay_actions
+
+    demos = load_demos(DOOR_DEMOS, "door")[11:13]  # demo 11 opens the door for 135 steps, 12 never does
+    sparse, shaped = (replay_demo_episodes("door", r, demos, threads=1) for r in ("sparse", "shaped"))
+    goal = replay_actions("door", demos, "sparse", threads=1)["next", "goal_achieved"]
+    mask = sparse["mask"]
+    assert torch.equal(sparse["next", "reward"][mask], goal[mask].float()) and goal[mask].any()
+    assert torch.equal(sparse["observation"], shaped["observation"])
+    assert not torch.isin(shaped["next", "reward"][mask], torch.tensor([0.0, 1.0])).all()
 
 
 @needs_shared
@@ -175,6 +210,32 @@ def test_loss_targets_weights_and_td_errors_by_hand(weights_mean):
     nstep = (1.0 * (1 - 3.25) ** 2 + 0.5 * (1 - 1.125) ** 2) / divisor
     assert out["loss_value_nstep"].item() == pytest.approx(2.0 * nstep)
     assert out["loss_actor"].item() == pytest.approx(-(1.0 + 0.5) / divisor)  # -Q = -1 at each sample
+
+
+def test_targets_come_from_the_target_networks_which_soft_updates_move_by_tau():
+    """Q = 1 online and target; the online critic set to 3: the 1-step target r + 0.5 Q' and the 2-step
+    one R + 0.25 Q' still take Q' = 1, until a soft update (tau 0.25) moves Q' to 0.75 + 0.25 x 3 = 1.5."""
+    loss = constant_critic_loss(1.0, 0.5, nstep_weight=1.0)
+    f = False
+    batch = TensorDict(
+        observation=torch.zeros(1, 1), action=torch.zeros(1, 1),
+        next=TensorDict(observation=torch.zeros(1, 1), reward=torch.tensor([[1.0]]), done=torch.tensor([[f]]),
+                        terminated=torch.tensor([[f]]), batch_size=[1]),
+        nstep=TensorDict(observation=torch.zeros(1, 1), reward=torch.tensor([[2.0]]), done=torch.tensor([[f]]),
+                         terminated=torch.tensor([[f]]), steps=torch.tensor([[2]]), batch_size=[1]),
+        batch_size=[1])
+    updater = SoftUpdate(loss, tau=0.25)
+    online_bias = loss.value_network_params["module", "net", "2", "bias"]
+    with torch.no_grad():
+        online_bias.fill_(3.0)
+    out = loss(batch)
+    assert out["td_error"].item() == pytest.approx((3 - 1.5) ** 2)
+    assert out["loss_value_nstep"].item() == pytest.approx((3 - 2.25) ** 2)
+    updater.step()
+    assert loss.target_value_network_params["module", "net", "2", "bias"].item() == pytest.approx(1.5)
+    out = loss(batch)
+    assert out["td_error"].item() == pytest.approx((3 - 1.75) ** 2)
+    assert out["loss_value_nstep"].item() == pytest.approx((3 - 2.375) ** 2)
 
 
 def test_each_loss_term_sends_gradients_only_to_its_own_network():
