@@ -1,7 +1,8 @@
 """How far ten conjugate-gradient iterations get towards F⁻¹g in a real DAPG run.
 
 Runs the main job (or any overrides) for a few iterations and prints, for each
-NPG update, r·r after each CG iteration from x₀ = 0 (the first value is gᵀg).
+NPG update, gᵀg (r·r at x₀ = 0) and r·r after each CG iteration from the run's
+x₀ (0, or g with algo.cg_init=gradient).
 On door the residual hardly falls, which is why CG's start and length change
 the step (docs/algorithms.md, `cg_init`).
 

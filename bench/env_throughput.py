@@ -60,7 +60,7 @@ import torch
 from torch import nn
 
 FRAME_SKIP = 5
-HORIZON = 200
+HORIZON = 200  # env steps per chunk of (a), (a'), (c), (e): door's, hammer's and relocate's horizon
 GYM_IDS = {"door": "AdroitHandDoor-v1", "hammer": "AdroitHandHammer-v1",
            "pen": "AdroitHandPen-v1", "relocate": "AdroitHandRelocate-v1"}
 BEGIN, END = "<!-- env_throughput:begin -->", "<!-- env_throughput:end -->"
@@ -112,11 +112,11 @@ class NumpyPolicy:
 _TICK = os.sysconf("SC_CLK_TCK")
 
 
-def _system_busy() -> tuple[float, float]:
-    """(busy, total) CPU seconds of the whole machine since boot (/proc/stat; steal counts as busy)."""
+def _system_busy() -> float:
+    """Busy CPU seconds of the whole machine since boot (/proc/stat; steal counts as busy)."""
     v = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
     total = sum(v[:8])  # user nice system idle iowait irq softirq steal (guest is inside user)
-    return (total - v[3] - v[4]) / _TICK, total / _TICK
+    return (total - v[3] - v[4]) / _TICK
 
 
 def _own_cpu() -> float:
@@ -138,15 +138,13 @@ class Monitor:
     """CPU used on the machine by other processes while a measurement runs, in cores."""
 
     def __enter__(self):
-        self.busy0, _ = _system_busy()
+        self.busy0 = _system_busy()
         self.own0, self.t0 = _own_cpu(), time.perf_counter()
         return self
 
     def __exit__(self, *exc):
-        busy, _ = _system_busy()
         wall = time.perf_counter() - self.t0
-        self.foreign = max(0.0, (busy - self.busy0) - (_own_cpu() - self.own0)) / wall
-        self.own = (_own_cpu() - self.own0) / wall
+        self.foreign = max(0.0, (_system_busy() - self.busy0) - (_own_cpu() - self.own0)) / wall
         return False
 
 
@@ -500,11 +498,11 @@ def ratio_text(rs: dict) -> str:
         r = rs["b_best/e_best"]
         lines.append(f"- (b) best (N={r['b']}) / (e) best ({r['e']} envs): {fmt(r)}; target > 1")
     for key, r in rs.items():
-        if key.endswith("/a1"):
-            lines.append(f"- (a) / (a1) at nbatch={r['n']}, the physics' speed-up from all cores over one: {fmt(r)}")
-        elif key.startswith("a'"):
+        if key.startswith("a'"):  # before "/a1": at N=1 the key is a'1/a1
             lines.append(f"- (a') / (a) at N={r['n']}, MuJoCo stepping closed loop (5 mj_steps per call) "
                          f"against one open-loop rollout: {fmt(r)}")
+        elif key.endswith("/a1"):
+            lines.append(f"- (a) / (a1) at nbatch={r['n']}, the physics' speed-up from all cores over one: {fmt(r)}")
         elif key.startswith("b") and "/a'" in key:
             lines.append(f"- (b) / (a') at N={r['n']}, dexrl's env, policy and sampler against the bare loop: {fmt(r)}")
     return "\n".join(lines)
@@ -609,12 +607,15 @@ def markdown_section(args, info: dict, rows: list[dict], rs: dict, notes: list[s
         "",
         f"Command: `{info['command']}`",
         "",
-        f"Env steps per second, median of {args.repeats} interleaved rounds of {args.seconds:g} s "
-        f"per configuration (each built and warmed up {args.warmup:g} s beforehand, and warmed up "
-        f"{min(args.warmup, 1.0):g} s again before each measurement); one env step = {FRAME_SKIP} mj_steps. "
+        f"Env steps per second, median of {args.repeats} interleaved rounds per configuration, each of whole "
+        f"chunks (one chunk: {HORIZON} env steps of every simulation, the sampler's: one episode of each) for at "
+        f"least {args.seconds:g} s (each configuration built and warmed up for at least {args.warmup:g} s "
+        f"beforehand, and for at least one chunk and {min(args.warmup, 1.0):g} s again before each measurement); "
+        f"one env step = {FRAME_SKIP} mj_steps. "
         "`other load`: the most CPU (in cores) other processes on the machine used during a kept "
         "measurement (a disturbed one is retried). `probe`: a single-thread mj_step speed probe run "
-        "just before each measurement (the machine's speed drifts). `/ limit`: relative to the best (a).",
+        "before each measurement's wait for a quiet machine and warm-up (the machine's speed drifts). "
+        "`/ limit`: relative to the best (a).",
         "",
         md,
         "",
@@ -673,7 +674,7 @@ def main(argv=None) -> int:
 
     warnings.filterwarnings("ignore", message=".*reproducibility.*")
     torch.set_num_threads(1)
-    from dexrl.envs import make_env
+    from dexrl.envs import TASKS, make_env
 
     cores = os.cpu_count() or 1
     gym_id = GYM_IDS[args.task]
@@ -721,7 +722,7 @@ def main(argv=None) -> int:
         for n in args.num_envs:
             env = make_env(args.task, num_envs=n, reward="shaped", seed=args.seed)
             chunk, close = sampler_chunk(env, td_policy(net))
-            add("b", f"dexrl make_env + EpisodeSampler (torchrl Collector, {n}x{HORIZON} frames)", n, chunk, close)
+            add("b", f"dexrl make_env + EpisodeSampler (torchrl Collector, {n}x{TASKS[args.task].horizon} frames)", n, chunk, close)
 
     if "c" not in args.skip:
         chunk, close = gym_loop_chunk(gym_id, np_policy, args.seed)
@@ -764,7 +765,7 @@ def main(argv=None) -> int:
     del replays
     probes = [x for r in rows for x in r["probe"]]
     if probes:
-        notes.append(f"single-thread speed probe (mj_step, door model) before each measurement: "
+        notes.append(f"single-thread speed probe (mj_step, {args.task} model) before each measurement: "
                      f"{min(probes):,.0f} to {max(probes):,.0f} mj_steps/s (max/min {max(probes) / min(probes):.2f}), "
                      f"median {statistics.median(probes):,.0f}")
 

@@ -119,12 +119,13 @@ def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     cut = argv.index("--") if "--" in argv else len(argv)
     args = parser.parse_args(argv[:cut])
+    args.out = args.out.resolve()  # from the caller's folder, though the runs train in the repo's
     args.overrides = argv[cut + 1:]  # Hydra overrides for every run
     task, runs, iterations, *overrides = EXPERIMENTS[args.experiment]
     iterations = args.iterations or iterations
     overrides = [*(overrides[0] if overrides else []), *args.overrides]  # the command line's last: they win
     if any(demos == "expert" for _, _, demos in runs):
-        path = expert_demos(task, args.out.resolve(), args.experts.resolve(), args.demo_episodes)
+        path = expert_demos(task, args.out, args.experts.resolve(), args.demo_episodes)
         overrides.insert(0, f"demos.path={path}")
     for seed in args.seeds:
         for algo, reward, demos in runs:

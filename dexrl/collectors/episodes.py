@@ -107,11 +107,12 @@ class EpisodeSampler:
         updates then reach the actor that collects the next round.
         """
         rounds = []
+        start = self.env.rng_state()
         for k in range(self.rounds):
-            if k:
+            if k:  # two reset draws on from the last round's start: its start and its end's reset (module docstring)
                 self.env.set_rng_state(start)
-                self.env.skip_reset_draws(2)  # the last round's start and its end's reset (module docstring)
-            start = self.env.rng_state()
+                self.env.skip_reset_draws(2)
+                start = self.env.rng_state()
             episodes = next(self._batches)[: self.episodes - k * self.env.num_envs]
             episodes["mask"] = first_episode_mask(episodes["next", "done"][..., 0])
             rounds.append(episodes)
