@@ -395,6 +395,9 @@ def test_generate_hammer_expert_demos_replay_exactly(tmp_path):
     replay = replay_demos("hammer", demos)
     assert np.abs(replay.ratios - 1).max() <= 1e-6
     assert np.array_equal(replay_demos("hammer", demos, threads=1).replayed, replay.replayed)  # on any threads
+    later = replay_demos("hammer", demos, skip=50, threads=1)  # both returns from step 50 on
+    assert np.array_equal(later.recorded, [d["rewards"][50:].sum() for d in demos])
+    assert np.allclose(later.replayed, later.recorded, rtol=1e-6) and (later.replayed < replay.replayed - 1).all()
     heavy = replay_demos("hammer", demos, mass_scale=4.0)  # the same actions swing a heavier hammer
     assert np.abs(heavy.replayed - replay.replayed).min() > 1e-3
     # all successful: re-run from the recorded states in a fresh env, read success at the end
