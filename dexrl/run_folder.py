@@ -1,7 +1,7 @@
-"""What a dexrl run folder holds, by name.
+"""What a dexrl run folder holds, by name, and how its metric files' lines read.
 
 Written by dexrl.experiment (and, for a failed sweep job, dexrl.cli), read by
-dexrl-report, dexrl-eval and resume=true. Names only, no torch: the report
+dexrl-report, dexrl-eval and resume=true. No torch: the report
 imports them without the trainer.
 """
 
