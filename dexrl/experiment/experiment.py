@@ -170,12 +170,13 @@ class Experiment:
         self._lock = claim_run_folder(self.run_dir)
         if resume_from is None:  # a run in progress from here on (dexrl-report), until its setup fails
             self._write_config()
+        self.log: Optional[RunLog] = None  # set up last in _build: only a resume's CSV cut fails after it
         try:
             self._build(resume_from)
         except BaseException:
             if resume_from is None:
                 (self.run_dir / CONFIG_FILE).unlink(missing_ok=True)
-            if getattr(self, "log", None) is not None:  # set up last: only a resume's CSV cut fails after it
+            if self.log is not None:
                 self.log.close(failed=True)
             self._lock.close()
             raise
@@ -212,8 +213,9 @@ class Experiment:
     def _write_config(self) -> None:
         write_text_atomically(self.run_dir / CONFIG_FILE, json.dumps(asdict(self.cfg), indent=1))
 
-    def _saved_config(self) -> dict:
-        """The run folder's config.json, which a resumed run must match."""
+    def _check_same_run(self) -> dict:
+        """A resumed run must be the same run: only RESUMABLE_CHANGES (its length, threads, display) may change.
+        Returns the folder's config.json as saved (its iterations as written)."""
         config_file = self.run_dir / CONFIG_FILE
         try:
             saved = json.loads(config_file.read_text())
@@ -224,11 +226,6 @@ class Experiment:
                              "there") from None
         if not isinstance(saved, dict):
             raise RunRefused(f"resume=true in {self.run_dir}, but its config {config_file} is not a JSON object")
-        return saved
-
-    def _check_same_run(self) -> None:
-        """A resumed run must be the same run: only RESUMABLE_CHANGES (its length, threads, display) may change."""
-        saved = self._saved_config()
         now = json.loads(json.dumps(asdict(self.cfg)))
         if isinstance(saved.get("algo"), dict):  # settings added since: the run had their defaults
             saved["algo"] = json.loads(json.dumps(completed_algo(saved["algo"])))
@@ -242,6 +239,7 @@ class Experiment:
             raise RunRefused(f"resume=true in {self.run_dir}, but the config differs from the saved one in: "
                              f"{', '.join(changed)} (only {', '.join(sorted(free))} may change; in a sweep, jobs "
                              "that differ only there share a folder: give them hydra.sweep.subdir=...)")
+        return saved
 
     def _finished_summary(self) -> Optional[dict]:
         """The saved summary if this run already ended at the requested iteration, else None."""
@@ -251,8 +249,7 @@ class Experiment:
             return None
         if not isinstance(summary, dict) or summary.get("iterations") != planned_iterations(self.cfg):
             return None
-        self._check_same_run()
-        if self._saved_config().get("iterations") != self.cfg.iterations:
+        if self._check_same_run().get("iterations") != self.cfg.iterations:
             return None  # resumed for another length since that end, and cut off: the folder's run has not ended
         return summary
 
