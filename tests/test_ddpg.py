@@ -421,10 +421,15 @@ def test_collection_and_learning_alternate_round_by_round(tmp_path):
     summary = experiment.run()
     assert len(seen) == 2 and [size for *_, size in seen] == [400, 800]
     (first, untrained, after_first, _), (second, before_second, _, _) = seen
+    # the collector ran the actor on one step's observations at a time, this on whole episodes: on some
+    # CPUs (AMD EPYC, torch 2.13) a matmul's float rounding depends on its batch's shape
+    same = dict(rtol=1e-5, atol=1e-7)
     with torch.no_grad():
-        assert torch.equal(first["action"], untrained(first["observation"]))
-        assert torch.equal(second["action"], after_first(second["observation"]))  # learnt from round one
-        assert not torch.allclose(second["action"], untrained(second["observation"]))
+        torch.testing.assert_close(first["action"], untrained(first["observation"]), **same)
+        # round two's actions are those of the actor that learnt from round one
+        torch.testing.assert_close(second["action"], after_first(second["observation"]), **same)
+        # and not the untrained actor's: 16 gradient steps moved its actions by about 2e-3 (of at most 6e-3)
+        assert (second["action"] - untrained(second["observation"])).abs().max() > 1e-4
     assert all(torch.equal(a, b) for a, b in zip(before_second.parameters(), after_first.parameters()))
     steps = (tmp_path / "run" / "metrics" / "scalars" / "ddpg" / "gradient_steps.csv").read_text()
     assert steps.strip() == "1,16.0" and summary["env_steps"] == 800  # 8 after each round of 400 transitions
