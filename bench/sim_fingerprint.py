@@ -5,6 +5,10 @@ seeded uniform action noise for one horizon in 8 simulations per task, and
 prints an MD5 of every observation along the way, with the mujoco version.
 Two installs that print the same line for a task step it identically; the
 numbers in docs/results.md were made with the versions in constraints.txt.
+The same install can print other lines on another CPU model (float rounding
+of torch's kernels, which run the policy, and perhaps of MuJoCo's);
+``--no-policy`` drives the simulations with seeded uniform actions from numpy
+instead, so that its lines depend on MuJoCo alone.
 
     python bench/sim_fingerprint.py            # one line per task: mujoco version, task, fingerprint
 """
@@ -15,6 +19,7 @@ import os
 from pathlib import Path
 
 import mujoco
+import numpy as np
 import torch
 
 from dexrl.envs import TASKS, make_env
@@ -23,16 +28,21 @@ from dexrl.policies import load_policy
 SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
 
 
-def fingerprint(task: str, policies: Path, num_envs: int = 8, noise: float = 0.1) -> str:
+def fingerprint(task: str, policies: Path | None, num_envs: int = 8, noise: float = 0.1) -> str:
+    """policies=None: uniform actions in [-1, 1] from a seeded numpy generator, no torch arithmetic."""
     env = make_env(task, num_envs=num_envs, seed=0, threads=1)
-    net = load_policy(policies / f"{task}-v0.pickle", env.task.obs_dim, env.task.act_dim)
-    generator = torch.Generator().manual_seed(0)
+    if policies is not None:
+        net = load_policy(policies / f"{task}-v0.pickle", env.task.obs_dim, env.task.act_dim)
+    generator, uniform = torch.Generator().manual_seed(0), np.random.default_rng(0)
     digest = hashlib.md5()
     td = env.reset()
     for _ in range(env.task.horizon):
-        with torch.no_grad():
-            mean, _ = net(td["observation"])  # an mjrl policy loads as a Gaussian MLP: (mean, std)
-        td["action"] = (mean + noise * (torch.rand(mean.shape, generator=generator) * 2 - 1)).clamp(-1, 1)
+        if policies is None:
+            td["action"] = torch.from_numpy(uniform.uniform(-1, 1, (num_envs, env.task.act_dim)).astype(np.float32))
+        else:
+            with torch.no_grad():
+                mean, _ = net(td["observation"])  # an mjrl policy loads as a Gaussian MLP: (mean, std)
+            td["action"] = (mean + noise * (torch.rand(mean.shape, generator=generator) * 2 - 1)).clamp(-1, 1)
         out, td = env.step_and_maybe_reset(td)
         digest.update(out["next", "observation"].numpy().tobytes())
     return digest.hexdigest()[:12]
@@ -41,9 +51,11 @@ def fingerprint(task: str, policies: Path, num_envs: int = 8, noise: float = 0.1
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--policies", type=Path, default=SHARED / "demos" / "hand_dapg" / "policies")
+    parser.add_argument("--no-policy", action="store_true", help="seeded uniform actions instead of the experts")
     args = parser.parse_args()
+    policies, kind = (None, " actions=uniform") if args.no_policy else (args.policies, "")
     for task in TASKS:
-        print(f"mujoco={mujoco.__version__} task={task} fingerprint={fingerprint(task, args.policies)}", flush=True)
+        print(f"mujoco={mujoco.__version__} task={task}{kind} fingerprint={fingerprint(task, policies)}", flush=True)
 
 
 if __name__ == "__main__":
