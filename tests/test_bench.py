@@ -50,3 +50,13 @@ def test_reproduce_refuses_a_missing_expert_before_any_run(monkeypatch, tmp_path
     with pytest.raises(SystemExit, match=r"the released pen expert .*nowhere/pen-v0.pickle is missing"):
         reproduce.main(["pen-dapg-sparse", "--out", str(tmp_path), "--experts", str(tmp_path / "nowhere")])
     assert not any(tmp_path.iterdir())
+
+
+def test_sim_fingerprint_without_a_policy_repeats_and_tells_simulations_apart(monkeypatch):
+    """--no-policy: numpy's seeded uniform actions, so the line depends on MuJoCo's stepping alone."""
+    monkeypatch.syspath_prepend(str(BENCH))
+    import sim_fingerprint
+
+    first = sim_fingerprint.fingerprint("pen", None)
+    assert len(first) == 12 and sim_fingerprint.fingerprint("pen", None) == first
+    assert sim_fingerprint.fingerprint("pen", None, num_envs=4) != first
