@@ -31,18 +31,23 @@ SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2]
 def fingerprint(task: str, policies: Path | None, num_envs: int = 8, noise: float = 0.1) -> str:
     """policies=None: uniform actions in [-1, 1] from a seeded numpy generator, no torch arithmetic."""
     env = make_env(task, num_envs=num_envs, seed=0, threads=1)
-    if policies is not None:
+    if policies is None:
+        uniform = np.random.default_rng(0)
+
+        def act(observation: torch.Tensor) -> torch.Tensor:
+            return torch.from_numpy(uniform.uniform(-1, 1, (num_envs, env.task.act_dim)).astype(np.float32))
+    else:
         net = load_policy(policies / f"{task}-v0.pickle", env.task.obs_dim, env.task.act_dim)
-    generator, uniform = torch.Generator().manual_seed(0), np.random.default_rng(0)
+        generator = torch.Generator().manual_seed(0)
+
+        def act(observation: torch.Tensor) -> torch.Tensor:
+            with torch.no_grad():
+                mean, _ = net(observation)  # an mjrl policy loads as a Gaussian MLP: (mean, std)
+            return (mean + noise * (torch.rand(mean.shape, generator=generator) * 2 - 1)).clamp(-1, 1)
     digest = hashlib.md5()
     td = env.reset()
     for _ in range(env.task.horizon):
-        if policies is None:
-            td["action"] = torch.from_numpy(uniform.uniform(-1, 1, (num_envs, env.task.act_dim)).astype(np.float32))
-        else:
-            with torch.no_grad():
-                mean, _ = net(td["observation"])  # an mjrl policy loads as a Gaussian MLP: (mean, std)
-            td["action"] = (mean + noise * (torch.rand(mean.shape, generator=generator) * 2 - 1)).clamp(-1, 1)
+        td["action"] = act(td["observation"])
         out, td = env.step_and_maybe_reset(td)
         digest.update(out["next", "observation"].numpy().tobytes())
     return digest.hexdigest()[:12]
