@@ -101,29 +101,30 @@ def test_a_dtype_with_fields_is_refused(tmp_path):
         load_hand_dapg_demos(bad)
 
 
+def _demo(obs=(3, 2), act=(3, 1), rew=(3,), init=None) -> dict:
+    return {"observations": np.zeros(obs), "actions": np.zeros(act), "rewards": np.zeros(rew),
+            "init_state_dict": {"qpos": np.zeros(5)} if init is None else init}
+
+
 @pytest.mark.parametrize(
     "obj, match",
     [
-        ({"observations": 1}, "list of trajectories"),
-        ([], "list of trajectories"),
-        ([[1, 2]], "demo 0 to be a dict"),
-        ([{"observations": np.zeros((3, 2))}], "keys"),
-        (
-            [{"observations": np.zeros((3, 2)), "actions": np.zeros((2, 1)),
-              "rewards": np.zeros(3), "init_state_dict": {}}],
-            "same length",
-        ),  # fmt: skip
-        (
-            [{"observations": np.zeros((3, 2)), "actions": np.zeros((3, 1)),
-              "rewards": np.zeros(3), "init_state_dict": {"qpos": [0.0]}}],
-            "init_state_dict",
-        ),  # fmt: skip
+        ({"observations": 1}, r"a non-empty list of trajectories, found dict"),
+        ([], r"a non-empty list of trajectories, found list"),
+        ([[1, 2]], r"demo 0 to be a dict, found list"),
+        ([{"observations": np.zeros((3, 2))}],
+         r"demo 0 to have keys \['actions', 'init_state_dict', 'rewards'\] as well, found \['observations'\]"),
+        ([_demo(obs=(3,))], r"demo 0: 2-d numeric observations and actions, found observations \(3,\) float64"),
+        ([_demo(act=(2, 1))], r"demo 0: non-empty observations, actions and rewards of the same length, found "
+                              r"observations \(3, 2\) float64, actions \(2, 1\) float64, rewards \(3,\) float64"),
+        ([_demo(), _demo(obs=(3, 4))], r"demo 1: obs/act sizes 2/1 like demo 0, found 4/1"),
+        ([_demo(init={"qpos": [0.0]})], r"demo 0: init_state_dict to be a dict of numpy arrays, found \{'qpos': 'list'\}"),
     ],
-)
+)  # fmt: skip
 def test_wrong_structure(tmp_path, obj, match):
     bad = tmp_path / "wrong.pickle"
     bad.write_bytes(pickle.dumps(obj, protocol=3))
-    with pytest.raises(ValueError, match=rf"wrong\.pickle.*{match}"):
+    with pytest.raises(ValueError, match=rf"wrong\.pickle: not a hand_dapg demo pickle: expected {match}"):
         load_hand_dapg_demos(bad)
 
 

@@ -39,21 +39,28 @@ def load_hand_dapg_demos(path: str | Path) -> list[dict[str, Any]]:
             raise bad(f"{where} to be a dict, found {type(traj).__name__}")
         missing = {"observations", "actions", "rewards", "init_state_dict"} - traj.keys()
         if missing:
-            raise bad(f"{where} to have keys {sorted(missing)}")
+            raise bad(f"{where} to have keys {sorted(missing)} as well, found {sorted(map(str, traj))}")
         obs, act, rew = (_float_array(traj[k]) for k in ("observations", "actions", "rewards"))
+        found = ", ".join(f"{k} {_describe(traj[k])}" for k in ("observations", "actions", "rewards"))
         if obs is None or obs.ndim != 2 or act is None or act.ndim != 2:
-            raise bad(f"{where}: 2-d float observations and actions")
+            raise bad(f"{where}: 2-d numeric observations and actions, found {found}")
         if rew is None or rew.shape != (len(obs),) or len(act) != len(obs) or not len(obs):
-            raise bad(f"{where}: non-empty observations, actions and rewards of the same length")
+            raise bad(f"{where}: non-empty observations, actions and rewards of the same length, found {found}")
         if obs_dim is None:
             obs_dim, act_dim = obs.shape[1], act.shape[1]
         if (obs.shape[1], act.shape[1]) != (obs_dim, act_dim):
-            raise bad(f"{where}: obs/act sizes {obs_dim}/{act_dim} like demo 0")
+            raise bad(f"{where}: obs/act sizes {obs_dim}/{act_dim} like demo 0, found {obs.shape[1]}/{act.shape[1]}")
         init = traj["init_state_dict"]
         if not isinstance(init, dict) or not all(isinstance(v, np.ndarray) for v in init.values()):
-            raise bad(f"{where}: init_state_dict to be a dict of numpy arrays")
+            found = {k: type(v).__name__ for k, v in init.items()} if isinstance(init, dict) else type(init).__name__
+            raise bad(f"{where}: init_state_dict to be a dict of numpy arrays, found {found}")
         out.append({**traj, "observations": obs, "actions": act, "rewards": rew})
     return out
+
+
+def _describe(x: Any) -> str:
+    """An array's shape and dtype, or what else x is, for an error message."""
+    return f"{x.shape} {x.dtype}" if isinstance(x, np.ndarray) else type(x).__name__
 
 
 def _float_array(x: Any) -> np.ndarray | None:
