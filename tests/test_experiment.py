@@ -83,7 +83,7 @@ def test_bad_config_is_refused_at_start(tmp_path):
     negative = run_cli("algo.step_size=-1", out)
     assert negative.returncode == 2 and "dexrl: error: algo.step_size must be > 0, got -1.0" in negative.stderr
     task = run_cli("task=drawer", out)
-    assert task.returncode != 0 and "drawer" in task.stderr
+    assert task.returncode != 0 and "Could not find 'task/drawer'" in task.stderr  # Hydra's, with the valid ones
     schema = run_cli("algo=ddpg_schema", out)
     assert schema.returncode == 2 and ("dexrl: error: algo=ddpg_schema is the schema the algo configs build on, not "
                                        "an algorithm; valid algos: bc, bc_rl, dapg, dapg_released") in schema.stderr
@@ -174,8 +174,11 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
     from_scratch = ["algo.bc_epochs=0"] if algo == "npg" else []  # TINY's one BC epoch would make it BC + RL
     summary = Experiment(composed(f"algo={algo}", "iterations=2", *TINY, *from_scratch), run).run()
     assert (run / "metrics" / "scalars" / "bc").is_dir() == (algo != "npg")
-    for key in ("iterations_to_90", "iterations_to_90_eval", "final_success_rate", "env_steps", "wall_time_s"):
-        assert key in summary
+    for key in ("iterations_to_90", "iterations_to_90_eval"):
+        assert summary[key] is None or 0 <= summary[key] <= 2
+    last_eval = (run / "metrics" / "scalars" / "eval" / "success_rate.csv").read_text().split()[-1]
+    assert summary["final_success_rate"] == pytest.approx(float(last_eval.split(",")[1]))
+    assert summary["wall_time_s"] > 0
     assert json.loads((run / "summary.json").read_text()) == summary
     assert summary["env_steps"] == (2 * 4 * 200 if algo != "bc" else 0)
     assert summary["versions"]["mujoco"] == mujoco.__version__ and summary["versions"]["torch"] == torch.__version__
@@ -295,9 +298,9 @@ def test_a_resumed_run_keeps_the_update_threads_it_started_with(tmp_path):
     state = load_checkpoint(tmp_path / "run" / "checkpoints" / "iter_000002.pt")
     assert state["update_threads"] == 1
     Experiment(composed(*base, "iterations=2", "threads=1"), tmp_path / "whole").run()
-    assert metrics(tmp_path / "run") == metrics(tmp_path / "whole")
+    assert metrics(tmp_path / "run") and metrics(tmp_path / "run") == metrics(tmp_path / "whole")
     a, b = (torch.load(tmp_path / r / "policy.pt", weights_only=True)["state_dict"] for r in ("run", "whole"))
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
 def test_a_write_cut_short_leaves_the_old_file_whole(tmp_path):
@@ -386,7 +389,12 @@ def test_a_run_folder_that_the_report_probes_for_an_instant_is_still_claimed(tmp
     probe = open(tmp_path / "run.lock")
     fcntl.flock(probe, fcntl.LOCK_SH)
     threading.Timer(0.15, probe.close).start()
-    claim_run_folder(tmp_path).close()
+    start = time.monotonic()
+    held = claim_run_folder(tmp_path)
+    assert time.monotonic() - start >= 0.1  # it waited for the probe, then took the lock
+    with open(tmp_path / "run.lock") as other, pytest.raises(BlockingIOError):
+        fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    held.close()
 
 
 def test_iterations_to_90_counts_rl_iterations_only():
@@ -430,9 +438,11 @@ def test_killed_run_resumes_to_the_same_end(tmp_path):
     assert again.returncode == 2 and "pass resume=true" in again.stderr
     resumed = run_cli(*args, "resume=true", f"hydra.run.dir={cut}")
     assert resumed.returncode == 0, resumed.stderr
-    assert metrics(cut) == metrics(whole)
+    done = re.search(r"resuming from \S+iter_(\d+)\.pt: iteration (\d+) done", resumed.stdout + resumed.stderr)
+    assert done and int(done[1]) == int(done[2]) >= 2  # it went on from a checkpoint, not from the start
+    assert metrics(cut) and metrics(cut) == metrics(whole)
     a, b = (torch.load(r / "policy.pt", weights_only=True)["state_dict"] for r in (whole, cut))
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     s_whole, s_cut = (json.loads((r / "summary.json").read_text()) for r in (whole, cut))
     assert {k: v for k, v in s_whole.items() if k != "wall_time_s"} == {k: v for k, v in s_cut.items()
                                                                          if k != "wall_time_s"}

@@ -22,6 +22,7 @@ A smaller `iterations` than the run has reached is refused.
 import fcntl
 import importlib.metadata
 import json
+import logging
 import os
 import time
 from dataclasses import asdict, replace
@@ -45,6 +46,7 @@ from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, S
 from .checkpoint import load_checkpoint, save_checkpoint, write_atomically, write_text_atomically
 from .run_log import RunLog
 
+LOGGER = logging.getLogger(__name__)
 SUCCESS_GOAL = 0.9
 LOCK_ATTEMPTS = 5  # tries, 0.1 s apart, to lock a run folder before refusing it
 # threads: MuJoCo's results do not depend on it, and the update keeps the torch threads the run started with
@@ -205,6 +207,8 @@ class Experiment:
         wandb_id = None
         if resume_from is not None:
             wandb_id = self._restore(load_checkpoint(resume_from))
+            LOGGER.info("resuming from %s: iteration %d done, %d env steps", resume_from, self.iteration,
+                        self.env_steps)
         self.log = RunLog(self.run_dir, cfg.wandb, asdict(cfg), wandb_id)
         if resume_from is not None:  # a fresh run wrote its config.json when it claimed the folder
             self.log.truncate_after(self.iteration)
