@@ -77,6 +77,7 @@ def test_eval_refuses_bad_policies_clearly(tmp_path):
     outputs = run("dexrl.cli.eval", "task=door", f"policy={tmp_path / 'five_actions.pt'}", cwd=tmp_path)
     assert outputs.returncode == 2 and "outputs actions of size 5, the task expects 28" in outputs.stderr
     task = run("dexrl.cli.eval", "task=drawer", f"policy={expert('door')}", cwd=tmp_path)
+    assert task.returncode != 0
     assert "Could not find 'task/drawer'" in task.stderr and "Available options in 'task'" in task.stderr
     mandatory = run("dexrl.cli.eval", "task=door", cwd=tmp_path)
     assert mandatory.returncode == 2 and "missing mandatory value: policy" in mandatory.stderr

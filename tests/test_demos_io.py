@@ -214,7 +214,7 @@ def test_empty_and_missing_are_refused(tmp_path):
     other.write_text("x")
     with pytest.raises(ValueError, match=r"demos\.txt: unknown kind"):
         load_demos(other, "door")
-    with pytest.raises(ValueError, match="no demos"):
+    with pytest.raises(ValueError, match=r"no demos to write to .*none\.hdf5"):
         save_demos(tmp_path / "none.hdf5", [], "door")
 
 

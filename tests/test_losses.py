@@ -95,8 +95,10 @@ def test_dapg_set_keys(net, batch):
         iteration=batch["iteration"],
     )
     assert ("expert", "observation") in loss.in_keys
-    out = loss(renamed)
+    out, default = loss(renamed), DAPGLoss(make_actor(net))(batch)
     assert out["loss_demo"].item() != 0.0
+    torch.testing.assert_close(out["loss_pg"], default["loss_pg"])
+    torch.testing.assert_close(out["loss_demo"], default["loss_demo"])
 
 
 # ---------------------------------------------------------------- loss hygiene
@@ -277,7 +279,9 @@ def test_value_fitter_hand_gradients_equal_autograd(hidden):
     x, y = net.features(obs.double(), step_count), targets.double()
     (net.mlp(x) - y).pow(2).mean().backward()
     expected = [p.grad.clone() for p in net.parameters()]
+    net.zero_grad(set_to_none=True)  # so that a gradient left unset fails, not passes with autograd's
     ValueFitter(net)._set_mse_gradients(x, y)
+    assert all(p.grad is not None for p in net.parameters())
     for p, g in zip(net.parameters(), expected):
         torch.testing.assert_close(p.grad, g, rtol=1e-10, atol=1e-12)
 

@@ -118,6 +118,8 @@ def test_a_stochastic_grid_draws_the_same_noise_in_every_cell():
     actor = make_actor(GaussianMLP(39, 28, [8]))
     twins = robustness_grid("door", actor, [1.0, 1.0], [1.0], episodes=2, threads=1, stochastic=True)
     assert twins[0]["mean_return"] == twins[1]["mean_return"]
+    mean_action = robustness_grid("door", actor, [1.0], [1.0], episodes=2, threads=1, stochastic=False)
+    assert twins[0]["mean_return"] != mean_action[0]["mean_return"]  # the noise is drawn, not dropped
 
 
 def test_bad_grid_and_video_settings_are_refused(tmp_path):
