@@ -270,6 +270,18 @@ def test_a_metrics_line_damaged_by_a_crash_is_dropped_on_resume(tmp_path):
 
 
 @needs_shared
+def test_rows_of_an_attempt_that_crashed_before_its_first_checkpoint_are_dropped(tmp_path):
+    """Its work is lost and redone, so its rows would be logged twice (torchrl's CSVLogger appends)."""
+    run = tmp_path / "run"
+    stale = run / "metrics" / "scalars" / "eval" / "success_rate.csv"
+    stale.parent.mkdir(parents=True)
+    stale.write_text("0,0.5\n")  # iteration 0 logged, then killed before its checkpoint was written
+    Experiment(composed("algo=npg", "iterations=1", "resume=true", *TINY), run).run()
+    assert [line.split(",")[0] for line in stale.read_text().splitlines()] == ["0", "1"]
+    assert stale.read_text().splitlines()[0] != "0,0.5"
+
+
+@needs_shared
 def test_clone_candidates_are_scored_on_rollouts_that_count_as_env_steps(tmp_path):
     run = tmp_path / "run"
     summary = Experiment(composed("algo=dapg", "algo.bc_candidates=3", "iterations=1", *TINY), run).run()

@@ -1,7 +1,8 @@
 """Metrics of a run: CSV (torchrl's CSVLogger) and an offline W&B run, both flushed as they go.
 
-On resume, CSV rows written after the checkpoint being resumed are dropped, so
-the files read as if the run had never stopped.
+On resume, CSV rows written after the checkpoint being resumed are dropped (on
+a fresh start, all rows an earlier attempt left without a checkpoint), so the
+files read as if the run had never stopped.
 """
 
 import os
