@@ -282,6 +282,17 @@ def test_rows_of_an_attempt_that_crashed_before_its_first_checkpoint_are_dropped
 
 
 @needs_shared
+def test_the_seed_fixes_a_run_and_another_seed_gives_another(tmp_path):
+    runs = {name: tmp_path / name for name in ("a", "b", "other")}
+    for name, run in runs.items():
+        seed = "seed=4" if name == "other" else "seed=3"
+        Experiment(composed("algo=dapg", "iterations=1", seed, *TINY), run).run()
+    a, b, other = (metrics(run) for run in runs.values())
+    assert a and a == b
+    assert a["train/return.csv"] != other["train/return.csv"] and a["bc/loss_last_epoch.csv"] != other["bc/loss_last_epoch.csv"]
+
+
+@needs_shared
 def test_clone_candidates_are_scored_on_rollouts_that_count_as_env_steps(tmp_path):
     run = tmp_path / "run"
     summary = Experiment(composed("algo=dapg", "algo.bc_candidates=3", "iterations=1", *TINY), run).run()
