@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import pytest
+import torch
 from shared_data import DOOR_DEMOS, expert, needs_shared
 
 from dexrl.envs import make_env
@@ -44,7 +45,11 @@ def test_released_experts_succeed(task, episodes, floor):
     episodes, this env 0.81 over 800 (docs/results.md)."""
     env = make_env(task, num_envs=100, seed=1)
     net = load_policy(expert(task), env.task.obs_dim, env.task.act_dim)
-    assert evaluate(env, make_actor(net), episodes).success_rate >= floor
+    stats = evaluate(env, make_actor(net), episodes)
+    assert stats.success_rate >= floor
+    assert torch.equal(stats.success, stats.goal_steps > env.task.success_steps)
+    if task == "pen":  # its rule is 20 goal steps, not the others' 25: some of these episodes (6 here) have 21-25
+        assert ((stats.goal_steps > 20) & (stats.goal_steps <= 25)).any()
 
 
 @needs_shared
