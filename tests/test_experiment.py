@@ -444,6 +444,24 @@ def test_exactly_90_percent_counts_as_reaching_90():
 
 
 @needs_shared
+def test_ctrl_c_says_which_checkpoint_is_kept_and_how_to_go_on(tmp_path):
+    args = ["algo=npg", "iterations=5", "checkpoint_every=1", *TINY, f"hydra.run.dir={tmp_path}"]  # 4 to go
+    proc = subprocess.Popen([sys.executable, "-m", "dexrl.cli.train", *args], cwd=REPO, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while not (tmp_path / "checkpoints" / "iter_000001.pt").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    stderr = proc.communicate(timeout=120)[1]
+    assert proc.returncode == 130 and "Traceback" not in stderr
+    kept = re.search(r"dexrl: interrupted; its latest checkpoint, of iteration (\d), is (\S+): resume=true "
+                     r"hydra.run.dir=(\S+) continues from there", stderr)
+    assert kept and Path(kept[2]).is_file() and Path(kept[3]) == tmp_path
+    assert Path(kept[2]).name == f"iter_{int(kept[1]):06d}.pt"
+    assert run_cli(*args, "resume=true").returncode == 0
+
+
+@needs_shared
 def test_killed_run_resumes_to_the_same_end(tmp_path):
     """SIGKILL after the second checkpoint; resume=true ends with the uninterrupted run's metrics and policy."""
     args = ["algo=dapg", "iterations=6", "checkpoint_every=2", *TINY]

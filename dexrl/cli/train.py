@@ -10,6 +10,8 @@ The run folder is outputs/runs/<task>-<algo>-<reward>[-<demos>demos]/seed<k>
 """
 
 import logging
+import os
+import sys
 from pathlib import Path
 
 import hydra
@@ -17,6 +19,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
 from ..experiment import Experiment, ExperimentConfig
+from ..run_folder import CHECKPOINT_DIR, checkpoint_iteration, latest_checkpoint
 from ._hydra import CONF_DIR, friendly_errors, register_configs
 
 
@@ -29,10 +32,23 @@ def _main(cfg) -> dict:
         raise ValueError(f"algo={algo} is the schema the algo configs build on, not an algorithm; "
                          f"valid algos: {', '.join(options)}")
     config: ExperimentConfig = OmegaConf.to_object(cfg)
-    experiment = Experiment(config, Path(HydraConfig.get().runtime.output_dir))
-    summary = experiment.run()
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        summary = Experiment(config, run_dir).run()
+    except KeyboardInterrupt:  # Ctrl-C: say what is kept and how to go on, not where Python was
+        if os.environ.get("DEXRL_DEBUG"):
+            raise
+        sys.exit(_interrupted(run_dir))
     print(" ".join(f"{k}={_flat(v)}" for k, v in summary.items()))
     return summary
+
+
+def _interrupted(run_dir: Path) -> int:
+    latest = latest_checkpoint(run_dir / CHECKPOINT_DIR)
+    kept = (f"its latest checkpoint, of iteration {checkpoint_iteration(latest)}, is {latest}: resume=true "
+            f"hydra.run.dir={run_dir} continues from there" if latest is not None else "it had no checkpoint yet")
+    print(f"dexrl: interrupted; {kept}", file=sys.stderr)
+    return 130  # the shell's code for a process ended by SIGINT
 
 
 def _flat(value) -> str:
