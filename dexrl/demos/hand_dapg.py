@@ -52,8 +52,8 @@ def load_hand_dapg_demos(path: str | Path) -> list[dict[str, Any]]:
             raise bad(f"{where}: obs/act sizes {obs_dim}/{act_dim} like demo 0, found {obs.shape[1]}/{act.shape[1]}")
         init = traj["init_state_dict"]
         if not isinstance(init, dict) or not all(isinstance(v, np.ndarray) for v in init.values()):
-            found = {k: type(v).__name__ for k, v in init.items()} if isinstance(init, dict) else type(init).__name__
-            raise bad(f"{where}: init_state_dict to be a dict of numpy arrays, found {found}")
+            kinds = {k: type(v).__name__ for k, v in init.items()} if isinstance(init, dict) else type(init).__name__
+            raise bad(f"{where}: init_state_dict to be a dict of numpy arrays, found {kinds}")
         out.append({**traj, "observations": obs, "actions": act, "rewards": rew})
     return out
 
