@@ -493,7 +493,8 @@ def test_bad_input_messages():
         make_env("door", num_envs=0)
     with pytest.raises(ValueError, match="unknown reward 'dense'; valid rewards: shaped, sparse"):
         make_env("door", reward="dense")
-    with pytest.raises(TypeError, match=r"make_env got unknown option\(s\) \['mass'\]; valid options: \['mass_scale', 'size_scale', 'threads'\]"):
+    options = r"make_env got unknown option\(s\) \['mass'\]; valid options: \['mass_scale', 'size_scale', 'threads'\]"
+    with pytest.raises(TypeError, match=options):
         make_env("door", mass=2)
     with pytest.raises(ValueError, match="seed must be an integer >= 0 or None, got -1"):
         make_env("door", seed=-1)

@@ -289,7 +289,8 @@ def test_the_seed_fixes_a_run_and_another_seed_gives_another(tmp_path):
         Experiment(composed("algo=dapg", "iterations=1", seed, *TINY), run).run()
     a, b, other = (metrics(run) for run in runs.values())
     assert a and a == b
-    assert a["train/return.csv"] != other["train/return.csv"] and a["bc/loss_last_epoch.csv"] != other["bc/loss_last_epoch.csv"]
+    assert a["train/return.csv"] != other["train/return.csv"]
+    assert a["bc/loss_last_epoch.csv"] != other["bc/loss_last_epoch.csv"]
 
 
 @needs_shared

@@ -118,7 +118,8 @@ def _demo(obs=(3, 2), act=(3, 1), rew=(3,), init=None) -> dict:
         ([_demo(act=(2, 1))], r"demo 0: non-empty observations, actions and rewards of the same length, found "
                               r"observations \(3, 2\) float64, actions \(2, 1\) float64, rewards \(3,\) float64"),
         ([_demo(), _demo(obs=(3, 4))], r"demo 1: obs/act sizes 2/1 like demo 0, found 4/1"),
-        ([_demo(init={"qpos": [0.0]})], r"demo 0: init_state_dict to be a dict of numpy arrays, found \{'qpos': 'list'\}"),
+        ([_demo(init={"qpos": [0.0]})],
+         r"demo 0: init_state_dict to be a dict of numpy arrays, found \{'qpos': 'list'\}"),
     ],
 )  # fmt: skip
 def test_wrong_structure(tmp_path, obj, match):
