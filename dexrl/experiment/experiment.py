@@ -213,8 +213,8 @@ class Experiment:
         if resume_from is not None:  # a fresh run wrote its config.json when it claimed the folder
             self.log.truncate_after(self.iteration)
             self._write_config()
-        else:  # rows of an attempt killed before its first checkpoint: work lost, redone from the start
-            self.log.truncate_after(-1)
+        else:  # an attempt killed before its first checkpoint logged rows that this run logs again
+            self.log.discard_rows()
 
     def _write_config(self) -> None:
         write_text_atomically(self.run_dir / CONFIG_FILE, json.dumps(asdict(self.cfg), indent=1))

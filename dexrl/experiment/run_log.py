@@ -46,6 +46,11 @@ class RunLog:
         if self.wandb is not None:
             self.wandb.experiment.log({k: float(v) for k, v in metrics.items()}, step=step)
 
+    def discard_rows(self) -> None:
+        """Remove the CSV files an attempt left without a checkpoint: its work is redone from the start."""
+        for path in self.scalars_dir.rglob("*.csv"):
+            path.unlink()
+
     def truncate_after(self, step: int) -> None:
         """Drop CSV rows logged after `step` (work lost with a crash, redone on resume), and lines a crash
         damaged (a warning names the file)."""
