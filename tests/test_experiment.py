@@ -444,21 +444,27 @@ def test_exactly_90_percent_counts_as_reaching_90():
     assert first_iteration_reaching(rows[:1], "train/success_rate") is None
 
 
-@needs_shared
-def test_ctrl_c_says_which_checkpoint_is_kept_and_how_to_go_on(tmp_path):
-    args = ["algo=npg", "iterations=5", "checkpoint_every=1", *TINY, f"hydra.run.dir={tmp_path}"]  # 4 to go
+@pytest.mark.parametrize("signum, code, what", [(signal.SIGINT, 130, "interrupted"),
+                                                 (signal.SIGTERM, 143, "stopped by SIGTERM")])
+def test_ctrl_c_and_sigterm_say_which_checkpoint_is_kept_and_how_to_go_on(tmp_path, signum, code, what):
+    """Ctrl-C stops at once; SIGTERM at the end of the iteration, which it checkpoints (none was due)."""
+    every, first = (1, "iter_000001.pt") if signum == signal.SIGINT else (100, "iter_000000.pt")
+    args = ["algo=npg", "iterations=5", f"checkpoint_every={every}", *TINY, f"hydra.run.dir={tmp_path}"]
     proc = subprocess.Popen([sys.executable, "-m", "dexrl.cli.train", *args], cwd=REPO, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 300
-    while not (tmp_path / "checkpoints" / "iter_000001.pt").exists() and time.time() < deadline:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
+    while not (tmp_path / "checkpoints" / first).exists() and time.time() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signum)
     stderr = proc.communicate(timeout=120)[1]
-    assert proc.returncode == 130 and "Traceback" not in stderr
-    kept = re.search(r"dexrl: interrupted; its latest checkpoint, of iteration (\d), is (\S+): resume=true "
+    assert proc.returncode == code and "Traceback" not in stderr, stderr
+    kept = re.search(rf"dexrl: {what}; its latest checkpoint, of iteration (\d), is (\S+): resume=true "
                      r"hydra.run.dir=(\S+) continues from there", stderr)
     assert kept and Path(kept[2]).is_file() and Path(kept[3]) == tmp_path
-    assert Path(kept[2]).name == f"iter_{int(kept[1]):06d}.pt"
+    assert Path(kept[2]).name == f"iter_{int(kept[1]):06d}.pt" and 1 <= int(kept[1]) < 5
+    if signum == signal.SIGTERM:  # the iterations logged are the ones checkpointed
+        rows = (tmp_path / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().splitlines()
+        assert len(rows) == int(kept[1])
     assert run_cli(*args, "resume=true").returncode == 0
 
 

@@ -2,8 +2,12 @@
 job's results, and a sweep run again skips the runs that finished."""
 
 import json
+import os
+import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -141,3 +145,25 @@ def test_submitit_local_launcher_runs_a_job(tmp_path):
     assert json.loads((run / "summary.json").read_text())["env_steps"] == 2 * 200
     assert json.loads((run / "config.json").read_text())["threads"] == 1
     assert list((tmp_path / ".submitit").glob("*/*_log.out"))
+
+
+def test_a_submitit_job_warned_of_preemption_checkpoints_its_iteration_and_is_requeued(tmp_path):
+    """SIGUSR2, SLURM's warning through submitit, to the job's process mid-run: dexrl checkpoints the iteration
+    in progress (none was due), submitit requeues the job, and the requeued job continues from there."""
+    args = ["task=door", "algo=npg", "iterations=8", "checkpoint_every=100", *BUDGET[1:]]
+    sweeping = subprocess.Popen([sys.executable, "-m", "dexrl.cli.train", "-m", "hydra/launcher=local", *args,
+                                 f"hydra.sweep.dir={tmp_path}"], cwd=REPO, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+    run = tmp_path / "door-npg-shaped" / "seed0"
+    deadline = time.time() + 300
+    while not (run / "checkpoints" / "iter_000000.pt").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    job = subprocess.run(["pgrep", "-f", f"submitit.core._submit {tmp_path}"], capture_output=True, text=True)
+    os.kill(int(job.stdout.split()[0]), signal.SIGUSR2)
+    assert sweeping.wait(timeout=300) == 0, sweeping.communicate()[1]
+    log = (run / "train.log").read_text()
+    resumed = re.search(r"resuming from \S+iter_(\d+)\.pt: iteration (\d+) done", log)
+    assert "Requeued job" in log and resumed and 1 <= int(resumed[1]) == int(resumed[2]) < 8
+    assert json.loads((run / "summary.json").read_text())["iterations"] == 8
+    rows = (run / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().splitlines()
+    assert [int(r.split(",")[0]) for r in rows] == list(range(1, 9))  # each iteration logged once

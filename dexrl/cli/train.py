@@ -7,6 +7,7 @@
 The run folder is outputs/runs/<task>-<algo>-<reward>[-<demos>demos]/seed<k>
 (hydra.run.dir to change it); resume=true continues the run in it from its latest checkpoint
 (the default for the jobs of a sweep, so that a sweep run again skips its finished runs).
+Ctrl-C stops a run at once; SIGTERM (SIGUSR1/2) at the end of its iteration, checkpointed.
 """
 
 import logging
@@ -18,7 +19,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from ..experiment import Experiment, ExperimentConfig
+from ..experiment import Experiment, ExperimentConfig, RunStopped
 from ..run_folder import CHECKPOINT_DIR, checkpoint_iteration, latest_checkpoint
 from ._hydra import CONF_DIR, friendly_errors, register_configs
 
@@ -35,20 +36,23 @@ def _main(cfg) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
         summary = Experiment(config, run_dir).run()
-    except KeyboardInterrupt:  # Ctrl-C: say what is kept and how to go on, not where Python was
+    except (KeyboardInterrupt, RunStopped) as stopped:  # Ctrl-C, SIGTERM: what is kept and how to go on
         if os.environ.get("DEXRL_DEBUG"):
             raise
-        sys.exit(_interrupted(run_dir))
+        if isinstance(stopped, KeyboardInterrupt):
+            sys.exit(_stopped(run_dir, "interrupted", 130))  # the shell's code for a process ended by SIGINT
+        again = " (a second one: at once)" if stopped.at_once else ""
+        sys.exit(_stopped(run_dir, f"stopped by {stopped}{again}", stopped.exit_code))
     print(" ".join(f"{k}={_flat(v)}" for k, v in summary.items()))
     return summary
 
 
-def _interrupted(run_dir: Path) -> int:
+def _stopped(run_dir: Path, what: str, code: int) -> int:
     latest = latest_checkpoint(run_dir / CHECKPOINT_DIR)
     kept = (f"its latest checkpoint, of iteration {checkpoint_iteration(latest)}, is {latest}: resume=true "
             f"hydra.run.dir={run_dir} continues from there" if latest is not None else "it had no checkpoint yet")
-    print(f"dexrl: interrupted; {kept}", file=sys.stderr)
-    return 130  # the shell's code for a process ended by SIGINT
+    print(f"dexrl: {what}; {kept}", file=sys.stderr)
+    return code
 
 
 def _flat(value) -> str:

@@ -3,6 +3,7 @@
 from ..config import (DemosConfig, EvalSettings, ExperimentConfig, PolicyGradientConfig, RewardConfig,
                      TaskConfig)
 from .experiment import Experiment, RunRefused
+from .stop import RunStopped
 
-__all__ = ["Experiment", "RunRefused", "ExperimentConfig", "TaskConfig", "RewardConfig", "DemosConfig", "EvalSettings",
+__all__ = ["Experiment", "RunRefused", "RunStopped", "ExperimentConfig", "TaskConfig", "RewardConfig", "DemosConfig", "EvalSettings",
            "PolicyGradientConfig"]

@@ -2,7 +2,8 @@
 
     seed -> demos (checked against the task) -> envs -> agent -> sampler -> checkpoint (resume?) -> log
     per iteration: sample `trajectories_per_iter` whole episodes, update, evaluate every
-    `eval.every` iterations, log, checkpoint; at the end summary.json.
+    `eval.every` iterations, log, checkpoint; at the end summary.json. Told to stop (SIGTERM, SIGUSR1/2), a
+    run checkpoints the iteration it is in when that ends, then stops (stop.py).
 
 Iteration k (1-based) is the k-th RL iteration; its train/success_rate is that
 of its own sampled, stochastic episodes, drawn before its update (the paper's
@@ -45,6 +46,7 @@ from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, S
                           latest_checkpoint)
 from .checkpoint import load_checkpoint, save_checkpoint, write_atomically, write_text_atomically
 from .run_log import RunLog
+from .stop import RunStopped, StopOnSignal
 
 LOGGER = logging.getLogger(__name__)
 SUCCESS_GOAL = 0.9
@@ -337,12 +339,18 @@ class Experiment:
         if self.finished is not None:
             return self.finished
         try:
-            return self._train()
+            with StopOnSignal() as stop:
+                return self._train(stop)
+        except RunStopped:  # told to stop (SIGTERM): the run is cut off, not failed
+            self._release()
+            raise
         except BaseException:
             self._release(failed=True)
             raise
 
-    def _train(self) -> dict:
+    def _train(self, stop: StopOnSignal) -> dict:
+        """The loop; at the end of every iteration, if a signal asked the run to stop, a checkpoint
+        and then the signal's own action (stop.py)."""
         cfg = self.cfg
         if not self.started:
             start = time.perf_counter()
@@ -352,6 +360,7 @@ class Experiment:
             self.started = True
             self._record(metrics)
             self.checkpoint()
+            stop.act()
         iterations = planned_iterations(cfg)
         bar = tqdm(total=iterations, initial=self.iteration, disable=not cfg.progress, desc=cfg.task.name,
                    dynamic_ncols=True)
@@ -374,8 +383,9 @@ class Experiment:
             bar.update(1)
             bar.set_postfix(success=f"{stats.success_rate:.2f}", ret=f"{stats.mean_return:.0f}",
                             sps=f"{metrics['time/steps_per_s']:.0f}")
-            if self._due(cfg.checkpoint_every):
+            if self._due(cfg.checkpoint_every) or stop.pending is not None:
                 self.checkpoint()
+            stop.act()
         bar.close()
         return self.finish()
 

@@ -1,7 +1,8 @@
 # @package hydra
 # dexrl -m hydra/launcher=slurm ...: one SLURM job per run (submitit), the same sweep as on one machine.
 # Set the cluster's partition/account: hydra.launcher.partition=... hydra.launcher.account=...
-# A run that hits the time limit is requeued and continues from its checkpoint (a sweep job resumes by default).
+# A run that hits the time limit is requeued and continues from its checkpoint (a sweep job resumes by default):
+# warned by SIGUSR2 signal_delay_s before the limit, it checkpoints the iteration in progress first (up to 90 s).
 defaults:
   - /hydra/launcher/submitit_slurm@launcher
 launcher:

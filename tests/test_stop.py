@@ -1,0 +1,134 @@
+"""Told to stop (SIGTERM, SLURM's warning signals), a run finishes its iteration, checkpoints it, then stops."""
+
+import os
+import signal
+import threading
+import time
+
+import pytest
+from test_experiment import TINY, composed, metrics
+
+from dexrl.experiment import Experiment, RunStopped
+from dexrl.experiment.experiment import claim_run_folder
+from dexrl.experiment.stop import STOP_SIGNALS, StopOnSignal
+
+
+@pytest.fixture(autouse=True)
+def restore_handlers():
+    before = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    yield
+    for s, handler in before.items():
+        signal.signal(s, handler)
+
+
+def test_a_signal_waits_for_the_safe_point_then_ends_the_run():
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    with StopOnSignal() as stop:
+        os.kill(os.getpid(), signal.SIGTERM)  # the default would end this process here
+        assert stop.pending == signal.SIGTERM
+        with pytest.raises(RunStopped) as stopped:
+            stop.act()
+    assert (stopped.value.signum, stopped.value.at_once, stopped.value.exit_code) == (signal.SIGTERM, False, 143)
+    assert str(stopped.value) == "SIGTERM" and stop.pending is None
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # given back
+
+
+def test_a_second_signal_stops_at_once():
+    with StopOnSignal() as stop:
+        os.kill(os.getpid(), signal.SIGUSR1)
+        with pytest.raises(RunStopped) as stopped:
+            os.kill(os.getpid(), signal.SIGUSR1)
+    assert (stopped.value.signum, stopped.value.at_once, stopped.value.exit_code) == (signal.SIGUSR1, True, 138)
+
+
+def test_an_earlier_handler_is_called_at_the_safe_point_and_may_let_training_go_on():
+    calls = []
+    signal.signal(signal.SIGUSR2, lambda signum, frame: calls.append(signum))
+    earlier = signal.getsignal(signal.SIGUSR2)
+    with StopOnSignal() as stop:
+        os.kill(os.getpid(), signal.SIGUSR2)
+        assert calls == [] and stop.pending == signal.SIGUSR2
+        stop.act()  # the handler returns: nothing stops
+        assert calls == [signal.SIGUSR2] and stop.pending is None
+        stop.act()
+        assert calls == [signal.SIGUSR2]
+    assert signal.getsignal(signal.SIGUSR2) is earlier
+
+
+def test_an_iteration_that_outlasts_the_grace_is_stopped_at_once():
+    calls = []
+    signal.signal(signal.SIGUSR2, lambda signum, frame: calls.append(signum))
+    with StopOnSignal(grace_s=0.2) as stop:
+        os.kill(os.getpid(), signal.SIGUSR2)
+        deadline = time.monotonic() + 30
+        while not calls and time.monotonic() < deadline:
+            time.sleep(0.01)  # an iteration in progress
+        assert calls == [signal.SIGUSR2] and stop.pending is None  # submitit's requeue ran in time
+        stop.act()
+    assert calls == [signal.SIGUSR2]
+    with StopOnSignal(grace_s=0.2) as stop:  # a safe point in time: the signal is not sent again
+        os.kill(os.getpid(), signal.SIGUSR2)
+        stop.act()
+        time.sleep(0.5)
+    assert calls == [signal.SIGUSR2] * 2
+
+
+def test_ignored_signals_stay_ignored_and_other_threads_change_nothing():
+    signal.signal(signal.SIGUSR1, signal.SIG_IGN)
+    with StopOnSignal():
+        assert signal.getsignal(signal.SIGUSR1) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+    seen = []
+    thread = threading.Thread(target=lambda: seen.append(StopOnSignal().__enter__()._previous))
+    thread.start()
+    thread.join()
+    assert seen == [{}]
+
+
+def run_cut_by(tmp_path, signum, at_iteration, **runs):
+    """A tiny NPG run (checkpoints due at 0 and 4 only) that sends itself signum during the update of
+    at_iteration."""
+    run = Experiment(composed("algo=npg", "iterations=4", "checkpoint_every=100", *TINY), tmp_path / "cut")
+    update = run.agent.update
+
+    def update_then_signal(batch):
+        if run.iteration == at_iteration:
+            os.kill(os.getpid(), signum)
+        return update(batch)
+
+    run.agent.update = update_then_signal
+    return run
+
+
+def test_a_run_told_to_stop_checkpoints_its_iteration_and_resumes_to_the_same_end(tmp_path):
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    whole = tmp_path / "whole"
+    Experiment(composed("algo=npg", "iterations=4", "checkpoint_every=100", *TINY), whole).run()
+    cut = run_cut_by(tmp_path, signal.SIGTERM, at_iteration=2)
+    with pytest.raises(RunStopped):
+        cut.run()
+    checkpoints = sorted(p.name for p in (tmp_path / "cut" / "checkpoints").iterdir())
+    assert checkpoints == ["iter_000000.pt", "iter_000002.pt"]  # 2 was not due: the stop wrote it
+    assert not (tmp_path / "cut" / "summary.json").exists()
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    claim_run_folder(tmp_path / "cut").close()  # released
+    resumed = Experiment(composed("algo=npg", "iterations=4", "checkpoint_every=100", *TINY, "resume=true"),
+                         tmp_path / "cut")
+    assert resumed.iteration == 2
+    assert resumed.run()["iterations"] == 4
+    assert metrics(tmp_path / "cut") and metrics(tmp_path / "cut") == metrics(whole)
+
+
+def test_submitits_requeue_handler_runs_after_the_checkpoint_of_the_iteration(tmp_path):
+    """submitit handles SIGUSR2 by requeueing the job and exiting: dexrl lets it, once the iteration is saved."""
+    saved_when_called = []
+
+    def requeue_and_exit(signum, frame):
+        saved_when_called.append(sorted(p.name for p in (tmp_path / "cut" / "checkpoints").iterdir()))
+        raise SystemExit(-1)
+
+    signal.signal(signal.SIGUSR2, requeue_and_exit)
+    with pytest.raises(SystemExit):
+        run_cut_by(tmp_path, signal.SIGUSR2, at_iteration=1).run()
+    assert saved_when_called == [["iter_000000.pt", "iter_000001.pt"]]
+    assert signal.getsignal(signal.SIGUSR2) is requeue_and_exit
