@@ -1,8 +1,10 @@
 """The command-line tools, run as a user runs them, against the released experts and demos."""
 
 import json
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 import torch
@@ -117,3 +119,20 @@ def test_demos_of_another_task_are_refused(tmp_path):
     p = run("dexrl.cli.demos", "replay", "task=hammer", f"path={DOOR_DEMOS}", cwd=tmp_path)
     assert p.returncode == 2
     assert "observations of size 39 and actions of size 28; task hammer expects 46 and 26" in p.stderr
+
+
+def test_ctrl_c_in_a_tool_says_interrupted_without_a_traceback(tmp_path):
+    from dexrl.policies import GaussianMLP, save_policy
+
+    save_policy(GaussianMLP(39, 28), tmp_path / "policy.pt")
+    proc = subprocess.Popen([sys.executable, "-m", "dexrl.cli.eval", "task=door", f"policy={tmp_path / 'policy.pt'}",
+                             "episodes=100000", "threads=1", f"hydra.run.dir={tmp_path / 'run'}"], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (tmp_path / "run" / ".hydra" / "config.yaml").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(2)  # into the episodes
+    proc.send_signal(signal.SIGINT)
+    stderr = proc.communicate(timeout=120)[1]
+    assert proc.returncode == 130 and stderr.strip().splitlines()[-1] == "dexrl-eval: interrupted", stderr
+    assert "Traceback" not in stderr

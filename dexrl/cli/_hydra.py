@@ -67,6 +67,8 @@ def _sweep_failure_file() -> Optional[Path]:
 def friendly_errors(prog: str):
     """Print 'prog: error: message' and exit 2 for a user error, before any work is lost.
 
+    Ctrl-C prints 'prog: interrupted' and exits 130 (the shell's code for SIGINT), without a traceback.
+
     In a sweep, a job's error is written to error.txt in its run folder and
     raised instead, so that Hydra marks that job failed and runs the others;
     a RunRefused leaves the folder's error.txt as it was (none, or the earlier
@@ -83,6 +85,11 @@ def friendly_errors(prog: str):
                 failure.unlink()
             try:
                 return fn(*args, **kwargs)
+            except KeyboardInterrupt:
+                if os.environ.get("DEXRL_DEBUG"):
+                    raise
+                print(f"{prog}: interrupted", file=sys.stderr)
+                sys.exit(130)
             except Exception as e:
                 message = str(e.args[0]) if isinstance(e, KeyError) and e.args else first_line(e)
                 message = message or type(e).__name__
