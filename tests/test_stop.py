@@ -85,10 +85,11 @@ def test_ignored_signals_stay_ignored_and_other_threads_change_nothing():
     assert seen == [{}]
 
 
-def run_cut_by(tmp_path, signum, at_iteration, **runs):
+def run_cut_by(tmp_path, signum, at_iteration, *overrides):
     """A tiny NPG run (checkpoints due at 0 and 4 only) that sends itself signum during the update of
     at_iteration."""
-    run = Experiment(composed("algo=npg", "iterations=4", "checkpoint_every=100", *TINY), tmp_path / "cut")
+    run = Experiment(composed("algo=npg", "iterations=4", "checkpoint_every=100", *TINY, *overrides),
+                     tmp_path / "cut")
     update = run.agent.update
 
     def update_then_signal(batch):
@@ -132,3 +133,15 @@ def test_submitits_requeue_handler_runs_after_the_checkpoint_of_the_iteration(tm
         run_cut_by(tmp_path, signal.SIGUSR2, at_iteration=1).run()
     assert saved_when_called == [["iter_000000.pt", "iter_000001.pt"]]
     assert signal.getsignal(signal.SIGUSR2) is requeue_and_exit
+
+
+def test_a_stopped_run_is_marked_preempted_in_its_wandb_run(tmp_path, monkeypatch):
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    run = run_cut_by(tmp_path, signal.SIGTERM, 1, "wandb=true")
+    wandb_run, calls = run.log.wandb.experiment, []
+    finish = wandb_run.finish
+    monkeypatch.setattr(wandb_run, "mark_preempting", lambda: calls.append("preempting"))
+    monkeypatch.setattr(wandb_run, "finish", lambda exit_code: (calls.append(exit_code), finish(exit_code)))
+    with pytest.raises(RunStopped):
+        run.run()
+    assert calls == ["preempting", 1]  # W&B: preempted, and not finished

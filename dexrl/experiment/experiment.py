@@ -341,8 +341,8 @@ class Experiment:
         try:
             with StopOnSignal() as stop:
                 return self._train(stop)
-        except RunStopped:  # told to stop (SIGTERM): the run is cut off, not failed
-            self._release()
+        except RunStopped:  # told to stop (SIGTERM): cut off, to be resumed
+            self._release(preempted=True)
             raise
         except BaseException:
             self._release(failed=True)
@@ -405,8 +405,8 @@ class Experiment:
         self._release()
         return summary
 
-    def _release(self, failed: bool = False) -> None:
-        """Close the logs (the W&B run marked failed if so), the sampler and the run folder's lock."""
-        self.log.close(failed)
+    def _release(self, failed: bool = False, preempted: bool = False) -> None:
+        """Close the logs (the W&B run marked failed or preempted if so), the sampler and the run folder's lock."""
+        self.log.close(failed, preempted)
         self.sampler.shutdown()
         self._lock.close()

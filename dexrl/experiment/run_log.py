@@ -64,8 +64,11 @@ class RunLog:
             # atomically, so a crash here loses no checkpointed row
             write_atomically(path, lambda f: f.write(kept), mode="w")
 
-    def close(self, failed: bool = False) -> None:
+    def close(self, failed: bool = False, preempted: bool = False) -> None:
+        """preempted: stopped by a signal, to be resumed; W&B shows such a run as preempted."""
         for fd in self.csv.experiment.files.values():
             fd.close()
         if self.wandb is not None:
-            self.wandb.experiment.finish(exit_code=1 if failed else 0)
+            if preempted:
+                self.wandb.experiment.mark_preempting()
+            self.wandb.experiment.finish(exit_code=1 if failed or preempted else 0)
