@@ -55,6 +55,18 @@ def test_an_earlier_handler_is_called_at_the_safe_point_and_may_let_training_go_
     assert signal.getsignal(signal.SIGUSR2) is earlier
 
 
+def test_a_signal_of_another_kind_acts_at_once_and_leaves_the_first_noted():
+    calls = []
+    signal.signal(signal.SIGUSR2, lambda signum, frame: calls.append("requeue"))
+    signal.signal(signal.SIGTERM, lambda signum, frame: calls.append("bypass"))  # submitit ignores SIGTERM
+    with StopOnSignal() as stop:
+        os.kill(os.getpid(), signal.SIGUSR2)
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert calls == ["bypass"] and stop.pending == signal.SIGUSR2
+        stop.act()
+    assert calls == ["bypass", "requeue"]
+
+
 def test_an_iteration_that_outlasts_the_grace_is_stopped_at_once():
     calls = []
     signal.signal(signal.SIGUSR2, lambda signum, frame: calls.append(signum))

@@ -4,7 +4,8 @@ A cluster ends a job with SIGTERM (scancel, a time limit, preemption) or warns i
 SIGUSR2 (`sbatch --signal`; submitit's requeue). Ended at once, a run would lose the iterations since its
 last checkpoint. Instead the signal is noted, the iteration in progress finishes and is checkpointed, and
 then the signal does what it did before the run began: its default ends the run (RunStopped), a handler
-installed earlier (submitit's: requeue the job, exit) is called with it. A second such signal acts at once,
+installed earlier (submitit's: requeue the job, exit) is called with it. A second such signal acts at once
+(one of another kind leaves the first noted if its action lets the run go on: submitit ignores SIGTERM),
 and so does the first if the iteration has not ended GRACE_S after it (submitit's warning comes 120 s
 before the time limit: its requeue must still happen).
 Signals ignored on purpose (SIG_IGN, e.g. under nohup) stay ignored; outside the main thread nothing
@@ -61,9 +62,10 @@ class StopOnSignal:
         self._previous.clear()
 
     def _note(self, signum: int, frame) -> None:
-        if self.pending is not None:
-            self._cancel_deadline()
-            self.pending = None
+        if self.pending is not None:  # a second signal: at once; another kind leaves the first one noted
+            if signum == self.pending:
+                self._cancel_deadline()
+                self.pending = None
             self._act(signum, frame, at_once=True)
             return
         self.pending = signum
