@@ -4,6 +4,7 @@ import fcntl
 import json
 import os
 import re
+import shlex
 import signal
 import subprocess
 import sys
@@ -77,6 +78,9 @@ def test_bad_config_is_refused_at_start(tmp_path):
     out = f"hydra.run.dir={tmp_path}/run"
     typo = run_cli("algo.stepsize=0.1", out)
     assert typo.returncode != 0 and "Key 'stepsize' not in 'PolicyGradientConfig'" in typo.stderr  # Hydra's
+    added = run_cli("+algo.stepsize=0.1", "+iteration=3", out)  # Hydra's advice for the typo: the key is refused
+    assert added.returncode == 2 and ("dexrl: error: unknown keys algo.stepsize (did you mean algo.step_size?), "
+                                      "iteration (did you mean iterations?): not a setting of this command") in added.stderr
     wrong_type = run_cli("algo.step_size=big", out)
     assert wrong_type.returncode != 0
     assert "Value 'big' of type 'str' could not be converted to Float" in wrong_type.stderr
@@ -458,14 +462,18 @@ def test_ctrl_c_and_sigterm_say_which_checkpoint_is_kept_and_how_to_go_on(tmp_pa
     proc.send_signal(signum)
     stderr = proc.communicate(timeout=120)[1]
     assert proc.returncode == code and "Traceback" not in stderr, stderr
-    kept = re.search(rf"dexrl: {what}; its latest checkpoint, of iteration (\d), is (\S+): resume=true "
-                     r"hydra.run.dir=(\S+) continues from there", stderr)
-    assert kept and Path(kept[2]).is_file() and Path(kept[3]) == tmp_path
+    kept = re.search(rf"dexrl: {what}; its latest checkpoint, of iteration (\d), is (\S+): `(dexrl [^`]+)` "
+                     r"continues from there", stderr)
+    assert kept and Path(kept[2]).is_file()
     assert Path(kept[2]).name == f"iter_{int(kept[1]):06d}.pt" and 1 <= int(kept[1]) < 5
     if signum == signal.SIGTERM:  # the iterations logged are the ones checkpointed
         rows = (tmp_path / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().splitlines()
         assert len(rows) == int(kept[1])
-    assert run_cli(*args, "resume=true").returncode == 0
+    command = shlex.split(kept[3])  # as printed: the run's own overrides, resume=true and its folder
+    assert command[-2:] == ["resume=true", f"hydra.run.dir={tmp_path}"]
+    resumed = run_cli(*command[1:])
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads((tmp_path / "summary.json").read_text())["iterations"] == 5
 
 
 @needs_shared

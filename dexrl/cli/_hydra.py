@@ -1,5 +1,7 @@
 """What every entry point shares: where conf/ is, and clear errors instead of tracebacks."""
 
+import dataclasses
+import difflib
 import functools
 import os
 import sys
@@ -109,6 +111,34 @@ def friendly_errors(prog: str):
         return run
 
     return wrap
+
+
+def typed_config(cfg):
+    """The composed config as its dataclasses. A key they do not have (added with +key=value, which Hydra
+    suggests for a key it does not know) would be dropped without a word: it is refused, naming it."""
+    typed = OmegaConf.to_object(cfg)
+    unknown = _unknown_keys(OmegaConf.to_container(cfg, resolve=False), dataclasses.asdict(typed))
+    if unknown:
+        hints = [f"{k} (did you mean {close[0]}?)" if close else k
+                 for k in unknown for close in [difflib.get_close_matches(k, _keys(dataclasses.asdict(typed)), 1)]]
+        raise ValueError(f"unknown key{'s' if len(unknown) > 1 else ''} {', '.join(hints)}: not a setting of this "
+                         "command (+key=value adds a key to the config, but nothing reads it)")
+    return typed
+
+
+def _unknown_keys(given: dict, known: dict, prefix: str = "") -> list[str]:
+    out = []
+    for key, value in given.items():
+        if key not in known:
+            out.append(f"{prefix}{key}")
+        elif isinstance(value, dict) and isinstance(known[key], dict):
+            out += _unknown_keys(value, known[key], f"{prefix}{key}.")
+    return out
+
+
+def _keys(tree: dict, prefix: str = "") -> list[str]:
+    return [k for key, value in tree.items()
+            for k in ([f"{prefix}{key}"] + (_keys(value, f"{prefix}{key}.") if isinstance(value, dict) else []))]
 
 
 @dataclass

@@ -26,19 +26,18 @@ from pathlib import Path
 import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import OmegaConf
 
 from ..config import GenerateConfig, ReplayConfig, refuse_bad_values, thread_checks
 from ..demos import HDF5_SUFFIXES, check_replayable, load_demos, save_demos
 from ..demos.generate import GenerateResult, GenerationFailed, generate
 from ..demos.replay import replay_demos
 from ..envs import check_scales
-from ._hydra import CONF_DIR, friendly_errors, register_configs
+from ._hydra import CONF_DIR, friendly_errors, register_configs, typed_config
 
 
 @friendly_errors("dexrl-demos replay")
 def _replay(cfg) -> None:
-    config: ReplayConfig = OmegaConf.to_object(cfg)
+    config: ReplayConfig = typed_config(cfg)
     refuse_bad_values([(config.skip >= 0, "skip", ">= 0 (leading steps left out of both returns)", config.skip),
                        *thread_checks(config)])
     check_scales(config.task.name, config.task.mass_scale, config.task.size_scale,
@@ -86,7 +85,7 @@ def run_generate(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateR
 
 @friendly_errors("dexrl-demos generate")
 def _generate(cfg) -> None:
-    config: GenerateConfig = OmegaConf.to_object(cfg)
+    config: GenerateConfig = typed_config(cfg)
     path, result = run_generate(config, Path(HydraConfig.get().runtime.output_dir))
     kept = len(result.demos)
     print(f"kept {kept} successful episodes of {result.attempted} rolled out "

@@ -18,7 +18,6 @@ from pathlib import Path
 import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import OmegaConf
 
 from ..config import EvalConfig, one_of, refuse_bad_values, thread_checks
 from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
@@ -27,7 +26,7 @@ from ..policies import load_policy, policy_actor
 from ..report.grid import write_grid
 from ..robustness import robustness_grid
 from ..video import record_episodes
-from ._hydra import CONF_DIR, friendly_errors, register_configs
+from ._hydra import CONF_DIR, friendly_errors, register_configs, typed_config
 
 
 def check_eval(cfg: EvalConfig) -> None:
@@ -122,7 +121,7 @@ def run_video(cfg: EvalConfig, out_dir: Path, actor=None) -> list[dict]:
 
 @friendly_errors("dexrl-eval")
 def _main(cfg) -> None:
-    config: EvalConfig = OmegaConf.to_object(cfg)
+    config: EvalConfig = typed_config(cfg)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     actor = load_actor(config)  # every check, and the policy file read once, before the video (if any) is filmed
     if config.video:

@@ -12,16 +12,16 @@ Ctrl-C stops a run at once; SIGTERM (SIGUSR1/2) at the end of its iteration, che
 
 import logging
 import os
+import shlex
 import sys
 from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import OmegaConf
 
 from ..experiment import Experiment, ExperimentConfig, RunStopped
 from ..run_folder import CHECKPOINT_DIR, checkpoint_iteration, latest_checkpoint
-from ._hydra import CONF_DIR, friendly_errors, register_configs
+from ._hydra import CONF_DIR, friendly_errors, register_configs, typed_config
 
 
 @friendly_errors("dexrl")
@@ -32,7 +32,7 @@ def _main(cfg) -> dict:
         options = sorted(p.stem for p in (Path(CONF_DIR) / "algo").glob("*.yaml"))
         raise ValueError(f"algo={algo} is the schema the algo configs build on, not an algorithm; "
                          f"valid algos: {', '.join(options)}")
-    config: ExperimentConfig = OmegaConf.to_object(cfg)
+    config: ExperimentConfig = typed_config(cfg)
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
         summary = Experiment(config, run_dir).run()
@@ -49,10 +49,17 @@ def _main(cfg) -> dict:
 
 def _stopped(run_dir: Path, what: str, code: int) -> int:
     latest = latest_checkpoint(run_dir / CHECKPOINT_DIR)
-    kept = (f"its latest checkpoint, of iteration {checkpoint_iteration(latest)}, is {latest}: resume=true "
-            f"hydra.run.dir={run_dir} continues from there" if latest is not None else "it had no checkpoint yet")
+    kept = (f"its latest checkpoint, of iteration {checkpoint_iteration(latest)}, is {latest}: "
+            f"`{resume_command(run_dir)}` continues from there" if latest is not None else "it had no checkpoint yet")
     print(f"dexrl: {what}; {kept}", file=sys.stderr)
     return code
+
+
+def resume_command(run_dir: Path) -> str:
+    """This run's command line with resume=true: the same overrides (a resumed run must be the same run),
+    and its folder."""
+    given = [o for o in HydraConfig.get().overrides.task if o.split("=", 1)[0].lstrip("+~") != "resume"]
+    return shlex.join(["dexrl", *given, "resume=true", f"hydra.run.dir={run_dir}"])
 
 
 def _flat(value) -> str:
