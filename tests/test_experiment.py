@@ -80,7 +80,8 @@ def test_bad_config_is_refused_at_start(tmp_path):
     assert typo.returncode != 0 and "Key 'stepsize' not in 'PolicyGradientConfig'" in typo.stderr  # Hydra's
     added = run_cli("+algo.stepsize=0.1", "+iteration=3", out)  # Hydra's advice for the typo: the key is refused
     assert added.returncode == 2 and ("dexrl: error: unknown keys algo.stepsize (did you mean algo.step_size?), "
-                                      "iteration (did you mean iterations?): not a setting of this command") in added.stderr
+                                      "iteration (did you mean iterations?): not a setting of this command"
+                                      ) in added.stderr
     wrong_type = run_cli("algo.step_size=big", out)
     assert wrong_type.returncode != 0
     assert "Value 'big' of type 'str' could not be converted to Float" in wrong_type.stderr
