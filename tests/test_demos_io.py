@@ -455,6 +455,20 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
     out = tmp_path / "mine" / "h.hdf5"
     config = GenerateConfig(task=TaskConfig("hammer"), policy=str(expert("hammer")), episodes=1, seed=2, out=str(out))
     assert run_generate(config, tmp_path / "unused")[0] == out and len(load_demos(out, "hammer")) == 1
+    # at a fixed scaling of the object, recorded in the file; a replay at that scaling matches, at another not
+    heavy = GenerateConfig(task=TaskConfig("hammer", mass_scale=2), policy=str(expert("hammer")), episodes=1,
+                           seed=2, out=str(tmp_path / "heavy.hdf5"))
+    path, _ = run_generate(heavy, tmp_path / "unused")
+    assert (demo_file_attrs(path)["mass_scale"], demo_file_attrs(path)["size_scale"]) == (2.0, 1.0)
+    assert demo_file_attrs(out)["mass_scale"] == 1.0
+    heavy_demos = load_demos(path, "hammer")
+    assert np.abs(replay_demos("hammer", heavy_demos, mass_scale=2.0).ratios - 1).max() <= 1e-6
+    assert np.abs(replay_demos("hammer", heavy_demos).ratios - 1).max() > 1e-4
+    for task, expected in ((TaskConfig("hammer", mass_scale=[0.5, 2.0]), r"task\.mass_scale is a range \(\[0\.5, "
+                                                                          r"2\.0\]\): demos are made at one fixed"),
+                           (TaskConfig("door", size_scale=2.0), "task.size_scale must be 1 for door, got 2.0")):
+        with pytest.raises(ValueError, match=expected):
+            run_generate(GenerateConfig(task=task, policy="/nowhere.pt", out=str(tmp_path / "y.hdf5")), tmp_path)
     for key, value, expected in (("threads", -1, ">= 0 (0: all cores)"), ("torch_threads", 0, ">= 1"),
                                  ("max_attempts", -1, ">= 0 (0: 20 x episodes)")):
         bad = GenerateConfig(task=TaskConfig("hammer"), policy="/nowhere.pt", **{key: value})

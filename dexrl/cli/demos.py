@@ -69,17 +69,24 @@ def run_generate(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateR
     """Generate the demos and write them (to config.out, or run_dir/<task>-expert-v0.hdf5)."""
     refuse_bad_values([*thread_checks(config),
                        (config.max_attempts >= 0, "max_attempts", ">= 0 (0: 20 x episodes)", config.max_attempts)])
-    out = Path(config.out) if config.out else run_dir / f"{config.task.name}-expert-v0.hdf5"
+    task = config.task
+    check_scales(task.name, task.mass_scale, task.size_scale, names=("task.mass_scale", "task.size_scale"))
+    for key, scale in (("task.mass_scale", task.mass_scale), ("task.size_scale", task.size_scale)):
+        if not isinstance(scale, (int, float)):
+            raise ValueError(f"{key} is a range ({scale}): demos are made at one fixed scaling, which a replay "
+                             "sets again (the files record no per-episode scale)")
+    out = Path(config.out) if config.out else run_dir / f"{task.name}-expert-v0.hdf5"
     check_output_file(out)
     torch.set_num_threads(config.torch_threads)
     try:
-        result = generate(config.task.name, config.policy, config.episodes, config.noise, config.seed,
+        result = generate(task.name, config.policy, config.episodes, config.noise, config.seed,
                           max_attempts=config.max_attempts or None, noise_units=config.noise_units,
-                          threads=config.threads)
+                          threads=config.threads, mass_scale=float(task.mass_scale), size_scale=float(task.size_scale))
     except GenerationFailed as e:  # a user error: the wrong policy, or too much noise
         raise ValueError(str(e)) from None
     metadata = {"source": "dexrl-demos generate", "policy": str(config.policy), "noise": config.noise,
-                "noise_units": config.noise_units, "seed": config.seed, "episodes_attempted": result.attempted}
+                "noise_units": config.noise_units, "seed": config.seed, "episodes_attempted": result.attempted,
+                "mass_scale": float(task.mass_scale), "size_scale": float(task.size_scale)}
     return save_demos(out, result.demos, config.task.name, metadata), result
 
 

@@ -55,7 +55,8 @@ def initial_states(env) -> list[dict]:
 
 def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed: int = 0,
              max_attempts: int | None = None, num_envs: int | None = None,
-             noise_units: str = "actuator", threads: int = 0) -> GenerateResult:
+             noise_units: str = "actuator", threads: int = 0, mass_scale: float = 1.0,
+             size_scale: float = 1.0) -> GenerateResult:
     """`episodes` successful episodes of the policy's mean action plus U[-noise, noise] action noise
     (in the actuators' units or the normalized action's: ``noise_units``, module docstring).
 
@@ -63,7 +64,8 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
     reads (dexrl or mjrl).
     Episodes run from fresh seeded resets to the horizon or the task's
     termination (pen dropped), num_envs at a time (default min(2 * episodes,
-    64)) on `threads` MuJoCo threads (0: all cores), until enough succeed. If
+    64)) on `threads` MuJoCo threads (0: all cores), with the object's mass and size scaled by the
+    given fixed factors (the demos record no per-episode scale to replay), until enough succeed. If
     max_attempts episodes (default 20 * episodes) give fewer than `episodes`
     successes, GenerationFailed (a RuntimeError) is raised. Each demo holds
     observations (T, obs), actions (T, act) as sent, rewards (T,) shaped,
@@ -85,7 +87,8 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
                          f"{policy_net.act_dim}; task {task} has {task_cls.obs_dim} and {task_cls.act_dim}")
     num_envs = int(num_envs or min(2 * episodes, 64))
     max_attempts = int(max_attempts or 20 * episodes)
-    env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed, threads=threads)
+    env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed, threads=threads, mass_scale=mass_scale,
+                   size_scale=size_scale)
     noise_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])  # apart from the env's generators
     horizon, n = env.horizon, num_envs
     per_unit = 1.0 / env._act_rng if noise_units == "actuator" else np.ones(task_cls.act_dim)  # -> normalized
