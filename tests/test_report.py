@@ -337,12 +337,13 @@ def test_a_method_keeps_one_label_on_every_task(tmp_path):
 
     run("door", 0, 0.05), run("door", 0, 0.2), run("pen", 0, 0.05)
     run("relocate", 0, 0.05, mass_scale=1.0), run("relocate", 1, 0.05, mass_scale=[0.5, 1.5])
+    run("relocate", 2, 0.05, mass_scale=1), run("relocate", 3, 0.05, mass_scale=[0.5, 1.5])  # 1 as typed: 1.0
     write_report([tmp_path], tmp_path / "report")
     rows = csv.DictReader(open(tmp_path / "report" / "table1.csv"))
-    assert sorted((r["task"], r["variant"]) for r in rows) == [
-        ("door", "algo.step_size=0.05"), ("door", "algo.step_size=0.2"), ("pen", "algo.step_size=0.05"),
-        ("relocate", "algo.step_size=0.05, task.mass_scale=1.0"),
-        ("relocate", "algo.step_size=0.05, task.mass_scale=[0.5, 1.5]")]
+    assert sorted((r["task"], r["variant"], r["seeds"]) for r in rows) == [
+        ("door", "algo.step_size=0.05", "1"), ("door", "algo.step_size=0.2", "1"), ("pen", "algo.step_size=0.05", "1"),
+        ("relocate", "algo.step_size=0.05, task.mass_scale=1.0", "2"),
+        ("relocate", "algo.step_size=0.05, task.mass_scale=[0.5, 1.5]", "2")]
 
 
 def test_pngs_are_real_images_of_one_panel_per_task(report):
@@ -409,6 +410,12 @@ def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):
     missing = subprocess.run([sys.executable, "-m", "dexrl.cli.report", "/nowhere/runs"], cwd=REPO,
                              capture_output=True, text=True, timeout=300)
     assert missing.returncode == 2 and "dexrl-report: error: not a folder: /nowhere/runs" in missing.stderr
+    (tmp_path / "a_file").write_text("")
+    blocked = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out",
+                              str(tmp_path / "a_file" / "report")], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert blocked.returncode == 2 and "Traceback" not in blocked.stderr
+    assert (f"dexrl-report: error: --out {tmp_path}/a_file/report: {tmp_path}/a_file is a file, not a folder to "
+            "write the report into") in blocked.stderr
 
 
 def test_a_seed_found_in_two_folders_is_flagged_on_both(tmp_path):

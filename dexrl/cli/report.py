@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..report import write_report
 from ..report.runs import run_counts
+from ._hydra import friendly_errors
 
 
 def main(argv=None) -> None:
@@ -21,7 +22,15 @@ def main(argv=None) -> None:
     missing = [str(d) for d in args.dirs if not d.is_dir()]
     if missing:
         parser.error(f"not a folder: {', '.join(missing)}")
-    report = write_report(args.dirs, args.out)
+    _report(args.dirs, args.out)
+
+
+@friendly_errors("dexrl-report")
+def _report(dirs: list[Path], out: Path) -> None:
+    blocked = next((p for p in (out, *out.parents) if p.exists() and not p.is_dir()), None)
+    if blocked is not None:  # before the runs are read
+        raise ValueError(f"--out {out}: {blocked} is a file, not a folder to write the report into")
+    report = write_report(dirs, out)
     print(f"{len(report.runs)} runs ({run_counts(report.runs)}), "
           f"{len(report.skipped)} skipped, {len(report.evaluations)} evaluations")
     for skipped in report.skipped:

@@ -79,7 +79,7 @@ class Run:
             if section == "algo" and isinstance(values, dict):  # settings added since: the run had their defaults
                 values = completed_algo(values)
             for k, v in values.items():
-                flat[f"{section}.{k}"] = v
+                flat[f"{section}.{k}"] = _scale(v) if section == "task" else v
         return {k: v if isinstance(v, str) else json.dumps(v, default=str) for k, v in flat.items()
                 if k not in IDENTITY}
 
@@ -91,6 +91,14 @@ class Run:
     @property
     def iterations_planned(self) -> Optional[int]:
         return self.summary["iterations"] if self.finished else _planned(self.config)
+
+
+def _scale(value):
+    """A task's scale as the floats it means: `task.mass_scale=1` on the command line is saved as 1, the
+    default as 1.0, and the two runs are one setting."""
+    if isinstance(value, list):
+        return [_scale(v) for v in value]
+    return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
 
 
 def label_variants(runs: list[Run]) -> None:
