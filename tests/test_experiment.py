@@ -130,8 +130,9 @@ def test_demos_of_the_wrong_task_are_refused_before_training(tmp_path):
         Experiment(composed("task=hammer", *TINY), tmp_path / "run")
 
 
-def test_missing_demos_are_refused_with_where_else_to_get_them(tmp_path):
+def test_missing_demos_are_refused_with_where_else_to_get_them(tmp_path, monkeypatch):
     """The issue's `dexrl algo=dapg task=pen reward=sparse` on a machine without pen's human demos."""
+    monkeypatch.delenv("DEXRL_DATA_DIR", raising=False)
     pickle = tmp_path / "pen-v0_demos.pickle"
     with pytest.raises(FileNotFoundError) as refused:
         Experiment(composed("algo=dapg", "task=pen", "reward=sparse", f"demos.path={pickle}"), tmp_path / "run")
@@ -140,6 +141,13 @@ def test_missing_demos_are_refused_with_where_else_to_get_them(tmp_path):
         "policy=<expert> out=data/pen-expert-v0.hdf5`, then demos=expert; or read the human ones from Minari "
         "with demos=minari (D4RL/pen/human-v2)")
     assert not (tmp_path / "run" / "config.json").exists()  # a run refused at setup leaves no trace for the report
+    monkeypatch.setenv("DEXRL_DATA_DIR", str(tmp_path / "data"))  # demos=expert reads there: the hint writes there
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(FileNotFoundError) as refused:
+        Experiment(composed("algo=dapg", "task=pen", "demos.path=pen-v0_demos.pickle"), tmp_path / "run")
+    assert str(refused.value).startswith(
+        f"demo file pen-v0_demos.pickle does not exist (relative to the current folder, {tmp_path}); make some from "
+        f"an expert with `dexrl-demos generate task=pen policy=<expert> out={tmp_path}/data/pen-expert-v0.hdf5`")
     assert not (tmp_path / "run" / "checkpoints").exists()
 
 

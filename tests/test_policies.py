@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import re
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from dexrl.demos.hand_dapg import load_hand_dapg_demos
-from dexrl.policies import load_policy, policy_record, save_policy
+from dexrl.policies import load_policy, load_task_policy, policy_record, save_policy
 from dexrl.policies.gaussian_mlp import GaussianMLP, make_actor
 from dexrl.policies.mjrl import load_mjrl_policy, read_mjrl_policy_arrays
 from shared_data import HAND_DAPG, needs_shared
@@ -191,6 +192,22 @@ def test_a_dexrl_policy_file_with_missing_or_misfit_parts_is_refused_by_name(tmp
     torch.save({**record, "obs_dim": 10**12}, huge)
     with pytest.raises(ValueError, match=r"huge\.pt takes observations of size 1000000000000, the task gives 39"):
         load_policy(huge, obs_dim=39, act_dim=28)
+    pen = tmp_path / "pen.pt"  # another task's policy: the task named, and the one whose sizes it has
+    save_policy(GaussianMLP(45, 24, [8]), pen)
+    with pytest.raises(ValueError, match=re.escape(f"policy {pen} takes observations of size 45, the task gives 39 "
+                                                   "(task=door; its sizes are pen's: task=pen?)")):
+        load_task_policy(pen, "door")
+    module = tmp_path / "module.pt"  # the whole module pickled: not unpickled, and said so
+    torch.save(net, module)
+    with pytest.raises(ValueError, match=r"module\.pt holds Python objects other than tensors \(a module saved with "
+                                         r"torch\.save\?\), which dexrl does not unpickle: save the policy with "
+                                         r"dexrl\.policies\.save_policy$"):
+        load_policy(module)
+    for name, data in (("demos.hdf5", b"\x89HDF\r\n\x1a\n"), ("config.json", b'{"task": "door"}')):
+        (tmp_path / name).write_bytes(data)  # not a policy file at all
+        with pytest.raises(ValueError, match=rf"{re.escape(name)} is neither a dexrl policy \(a torch file\) nor an "
+                                             r"mjrl policy pickle: it starts with b'"):
+            load_policy(tmp_path / name)
 
 
 def test_a_run_folder_stands_for_its_newest_policy(tmp_path):

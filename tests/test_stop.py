@@ -34,7 +34,7 @@ def test_a_signal_waits_for_the_safe_point_then_ends_the_run():
 
 
 def test_a_second_signal_stops_at_once():
-    with StopOnSignal() as stop:
+    with StopOnSignal():
         os.kill(os.getpid(), signal.SIGUSR1)
         with pytest.raises(RunStopped) as stopped:
             os.kill(os.getpid(), signal.SIGUSR1)

@@ -20,9 +20,9 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 
 from ..config import EvalConfig, one_of, refuse_bad_values, thread_checks
-from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
+from ..envs import REWARDS, check_scales, check_task, make_env
 from ..evaluation import MAX_EVAL_ENVS, eval_num_envs, evaluate
-from ..policies import load_policy, policy_actor
+from ..policies import load_task_policy, policy_actor
 from ..report.grid import write_grid
 from ..robustness import robustness_grid
 from ..video import record_episodes
@@ -56,8 +56,7 @@ def load_actor(cfg: EvalConfig):
     """Checked values and torch's threads; the policy file's actor, its sizes checked against the task's."""
     check_eval(cfg)
     torch.set_num_threads(cfg.torch_threads)
-    task = TASKS[cfg.task.name]
-    return policy_actor(load_policy(cfg.policy, task.obs_dim, task.act_dim))
+    return policy_actor(load_task_policy(cfg.policy, cfg.task.name))
 
 
 def _seeded(cfg: EvalConfig, actor):

@@ -45,7 +45,8 @@ def load_demos(path_or_id, task: str) -> list[dict]:
         path = find_minari_dataset(source)  # messages name the file found
         demos = read_hdf5_episodes(path, what=f"Minari dataset {source} file")
     else:
-        raise FileNotFoundError(f"demo file {path} does not exist")
+        where = "" if path.is_absolute() else f" (relative to the current folder, {Path.cwd()})"
+        raise FileNotFoundError(f"demo file {path} does not exist{where}")
     if isinstance(recorded_task, str) and recorded_task != task:  # a dexrl file names its task
         obs_dim, act_dim = demos[0]["observations"].shape[1], demos[0]["actions"].shape[1]
         raise ValueError(f"demo file {path} was recorded for task {recorded_task} (observations of size {obs_dim}, "

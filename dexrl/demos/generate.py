@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from ..envs import TASKS, check_task, make_env
-from ..policies import load_policy
+from ..policies import load_task_policy
 
 __all__ = ["NOISE_UNITS", "GenerateResult", "GenerationFailed", "generate", "initial_states"]
 
@@ -60,7 +60,7 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
     """`episodes` successful episodes of the policy's mean action plus U[-noise, noise] action noise
     (in the actuators' units or the normalized action's: ``noise_units``, module docstring).
 
-    policy_net: a dexrl policy module (GaussianMLP, DDPG's DeterministicMLP), or a policy file load_policy
+    policy_net: a dexrl policy module (GaussianMLP, DDPG's DeterministicMLP), or a policy file load_task_policy
     reads (dexrl or mjrl).
     Episodes run from fresh seeded resets to the horizon or the task's
     termination (pen dropped), num_envs at a time (default min(2 * episodes,
@@ -80,7 +80,7 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
     if noise_units not in NOISE_UNITS:
         raise ValueError(f"noise_units must be {' or '.join(NOISE_UNITS)}, got {noise_units!r}")
     if not isinstance(policy_net, torch.nn.Module):
-        policy_net = load_policy(Path(policy_net), task_cls.obs_dim, task_cls.act_dim)
+        policy_net = load_task_policy(Path(policy_net), task)
     sizes = (getattr(policy_net, "obs_dim", None), getattr(policy_net, "act_dim", None))  # dexrl's policies
     if None not in sizes and sizes != (task_cls.obs_dim, task_cls.act_dim):
         raise ValueError(f"policy takes observations of size {policy_net.obs_dim} and outputs actions of size "

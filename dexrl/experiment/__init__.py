@@ -5,5 +5,5 @@ from ..config import (DemosConfig, EvalSettings, ExperimentConfig, PolicyGradien
 from .experiment import Experiment, RunRefused
 from .stop import RunStopped
 
-__all__ = ["Experiment", "RunRefused", "RunStopped", "ExperimentConfig", "TaskConfig", "RewardConfig", "DemosConfig", "EvalSettings",
-           "PolicyGradientConfig"]
+__all__ = ["Experiment", "RunRefused", "RunStopped", "ExperimentConfig", "TaskConfig", "RewardConfig", "DemosConfig",
+           "EvalSettings", "PolicyGradientConfig"]

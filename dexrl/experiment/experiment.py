@@ -144,8 +144,9 @@ def missing_demos_hint(task: str, path: str) -> str:
     if Path(path).suffix.lower() in HDF5_SUFFIXES:
         hint = f"make it from an expert with `dexrl-demos generate task={task} policy=<expert> out={path}`"
     else:
+        expert_demos = Path(os.environ.get("DEXRL_DATA_DIR", "data")) / f"{task}-expert-v0.hdf5"  # demos=expert's
         hint = (f"make some from an expert with `dexrl-demos generate task={task} policy=<expert> "
-                f"out=data/{task}-expert-v0.hdf5`, then demos=expert")
+                f"out={expert_demos}`, then demos=expert")
     if not is_dataset_id(path):
         hint += f"; or read the human ones from Minari with demos=minari (D4RL/{task}/human-v2)"
     return hint

@@ -9,15 +9,26 @@ from tensordict.nn import InteractionType, TensorDictModule
 from torch import nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor
 
-__all__ = ["GaussianMLP", "make_actor", "check_sizes"]
+__all__ = ["GaussianMLP", "make_actor", "check_sizes", "PolicySizeMismatch"]
+
+
+class PolicySizeMismatch(ValueError):
+    """A policy's input or output size does not fit the task; sizes: the policy's (obs, act)."""
+
+    def __init__(self, message: str, sizes: tuple[int, int]):
+        super().__init__(message)
+        self.sizes = sizes
 
 
 def check_sizes(path, file_obs: int, file_act: int, obs_dim: int | None, act_dim: int | None) -> None:
     """Refuse a policy whose input or output size does not fit the task."""
+    sizes = (int(file_obs), int(file_act))
     if obs_dim is not None and int(obs_dim) != file_obs:
-        raise ValueError(f"policy {path} takes observations of size {file_obs}, the task gives {int(obs_dim)}")
+        raise PolicySizeMismatch(f"policy {path} takes observations of size {file_obs}, the task gives "
+                                 f"{int(obs_dim)}", sizes)
     if act_dim is not None and int(act_dim) != file_act:
-        raise ValueError(f"policy {path} outputs actions of size {file_act}, the task expects {int(act_dim)}")
+        raise PolicySizeMismatch(f"policy {path} outputs actions of size {file_act}, the task expects "
+                                 f"{int(act_dim)}", sizes)
 
 
 class GaussianMLP(nn.Module):

@@ -1,15 +1,18 @@
 """Policy files: dexrl's own (torch zip, weights only) and the released mjrl pickles."""
 
 import math
+import pickle
+import re
 import zipfile
 from pathlib import Path
 
 import torch
 from tensordict.nn import TensorDictModule
 
+from ..envs import TASKS
 from ..run_folder import CHECKPOINT_DIR, POLICY_FILE, latest_checkpoint
 from .deterministic_mlp import DeterministicMLP
-from .gaussian_mlp import GaussianMLP, check_sizes, make_actor
+from .gaussian_mlp import GaussianMLP, PolicySizeMismatch, check_sizes, make_actor
 from .mjrl import load_mjrl_policy
 
 FORMAT = "dexrl-policy/1"  # a GaussianMLP
@@ -96,6 +99,17 @@ def _run_folder_policy(run_dir: Path) -> Path:
                             "give a policy file, a checkpoint or a dexrl run folder")
 
 
+def load_task_policy(path, task: str) -> Policy:
+    """load_policy with the task's sizes; a policy of another task's sizes is refused naming that task."""
+    task_cls = TASKS[task]
+    try:
+        return load_policy(path, task_cls.obs_dim, task_cls.act_dim)
+    except PolicySizeMismatch as e:
+        fits = [name for name, cls in TASKS.items() if (cls.obs_dim, cls.act_dim) == e.sizes]
+        hint = f"; its sizes are {fits[0]}'s: task={fits[0]}?" if fits else ""
+        raise PolicySizeMismatch(f"{e} (task={task}{hint})", e.sizes) from None
+
+
 def load_policy(path, obs_dim: int | None = None, act_dim: int | None = None) -> Policy:
     """A dexrl policy file, a dexrl run checkpoint (its policy) or an mjrl policy pickle; a run folder
     stands for its policy.pt (written at the end), or its latest checkpoint if that is newer or alone."""
@@ -106,13 +120,22 @@ def load_policy(path, obs_dim: int | None = None, act_dim: int | None = None) ->
         raise FileNotFoundError(f"policy file {path} does not exist")
     if not zipfile.is_zipfile(path):
         with open(path, "rb") as f:
-            if f.read(4) == b"PK\x03\x04":  # a zip's start without its end: a torch file cut short
-                raise ValueError(f"policy file {path} is a damaged torch file (truncated: no zip directory)")
+            start = f.read(4)
+        if start == b"PK\x03\x04":  # a zip's start without its end: a torch file cut short
+            raise ValueError(f"policy file {path} is a damaged torch file (truncated: no zip directory)")
+        if start[:1] != b"\x80":  # every pickle of protocol 2 or later, the mjrl ones too, starts so
+            raise ValueError(f"policy file {path} is neither a dexrl policy (a torch file) nor an mjrl policy "
+                             f"pickle: it starts with {start!r}")
         return load_mjrl_policy(path, obs_dim, act_dim)
     try:
         record = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:  # torch's refusal of anything but tensors and plain containers
+        raise ValueError(f"policy file {path} holds Python objects other than tensors (a module saved with "
+                         "torch.save?), which dexrl does not unpickle: save the policy with "
+                         "dexrl.policies.save_policy") from None
     except Exception as e:  # a damaged zip: torch's own message, with the file's name
-        raise ValueError(f"policy file {path} is damaged or not a torch file: {e}") from None
+        message = re.sub(r"\x1b\[[0-9;]*m", "", str(e)).splitlines()[0]  # without terminal colours
+        raise ValueError(f"policy file {path} is damaged or not a torch file: {message}") from None
     if isinstance(record, dict) and "policy" in record:  # a run checkpoint
         record = record["policy"]
     return policy_from_record(record, path, obs_dim, act_dim)
