@@ -262,6 +262,11 @@ def thread_checks(cfg) -> list[tuple]:
     return checks
 
 
+def seed_check(seed: int) -> tuple:
+    """The refuse_bad_values check of a seed: numpy, torch and the env's streams all take it (and seed + 1e6)."""
+    return (0 <= seed < 2**32, "seed", "an integer in [0, 2**32)", seed)
+
+
 def one_of(key: str, value, choices: Sequence[str]) -> tuple:
     """The refuse_bad_values check that value is one of choices."""
     return (value in choices, key, " or ".join(choices), value)

@@ -112,7 +112,8 @@ def test_bad_config_is_refused_at_start(tmp_path):
     ("algo.value_lr=0", "algo.bc_lr/value_lr/value_weight_decay must be learning rates > 0"),
     ("torch_threads=0", "torch_threads must be >= 1, got 0"),
     ("threads=-1", "threads must be >= 0 (0: all cores), got -1"),
-    ("seed=-1", "seed must be >= 0, got -1"),
+    ("seed=-1", "seed must be an integer in [0, 2**32), got -1"),
+    ("seed=99999999999999999999", "seed must be an integer in [0, 2**32), got 99999999999999999999"),
     ("task.size_scale=1.2", "task.size_scale must be 1 for door, got 1.2: the door panel hangs on a hinge"),
     ("task=relocate task.mass_scale=[2,1]", "task.mass_scale must be positive with low <= high, got [2, 1]"),
     ("algo=npg algo.rl=false", "algo.rl/bc_epochs must be rl=true or bc_epochs > 0 (else nothing is trained), "

@@ -27,7 +27,7 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 
-from ..config import GenerateConfig, ReplayConfig, refuse_bad_values, thread_checks
+from ..config import GenerateConfig, ReplayConfig, refuse_bad_values, seed_check, thread_checks
 from ..demos import HDF5_SUFFIXES, check_replayable, load_demos, save_demos
 from ..demos.generate import GenerateResult, GenerationFailed, generate
 from ..demos.replay import replay_demos
@@ -67,7 +67,7 @@ def check_output_file(out: Path) -> None:
 
 def run_generate(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateResult]:
     """Generate the demos and write them (to config.out, or run_dir/<task>-expert-v0.hdf5)."""
-    refuse_bad_values([*thread_checks(config),
+    refuse_bad_values([*thread_checks(config), seed_check(config.seed),
                        (config.max_attempts >= 0, "max_attempts", ">= 0 (0: 20 x episodes)", config.max_attempts)])
     task = config.task
     check_scales(task.name, task.mass_scale, task.size_scale, names=("task.mass_scale", "task.size_scale"))

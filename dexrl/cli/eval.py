@@ -19,7 +19,7 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 
-from ..config import EvalConfig, one_of, refuse_bad_values, thread_checks
+from ..config import EvalConfig, one_of, refuse_bad_values, seed_check, thread_checks
 from ..envs import REWARDS, check_scales, check_task, make_env
 from ..evaluation import MAX_EVAL_ENVS, eval_num_envs, evaluate
 from ..policies import load_task_policy, policy_actor
@@ -34,7 +34,7 @@ def check_eval(cfg: EvalConfig) -> None:
     check_task(cfg.task.name)
     check_scales(cfg.task.name, cfg.task.mass_scale, cfg.task.size_scale, names=("task.mass_scale", "task.size_scale"))
     checks = [
-        (cfg.seed >= 0, "seed", ">= 0", cfg.seed),
+        seed_check(cfg.seed),
         one_of("reward.type", cfg.reward.type, REWARDS),
         (cfg.episodes >= 1, "episodes", ">= 1", cfg.episodes),
         (cfg.num_envs >= 0, "num_envs", f">= 0 (0: min(episodes, {MAX_EVAL_ENVS}))", cfg.num_envs),

@@ -40,7 +40,7 @@ from ..demos import HDF5_SUFFIXES, check_replayable, load_demos
 from ..demos.minari import is_dataset_id
 from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, one_of, refuse_bad_values, saved_demos_name,
-                      thread_checks)
+                      seed_check, thread_checks)
 from ..evaluation import eval_num_envs, evaluate
 from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, SUMMARY_FILE, checkpoint_iteration,
                           latest_checkpoint)
@@ -87,7 +87,7 @@ def validate(cfg: ExperimentConfig) -> None:
     check_scales(cfg.task.name, cfg.task.mass_scale, cfg.task.size_scale, names=("task.mass_scale", "task.size_scale"))
     checks = [
         one_of("reward.type", cfg.reward.type, REWARDS),
-        (cfg.seed >= 0, "seed", ">= 0", cfg.seed),
+        seed_check(cfg.seed),
         (cfg.iterations >= 0, "iterations", ">= 0", cfg.iterations),
         (cfg.trajectories_per_iter >= 1, "trajectories_per_iter", ">= 1", cfg.trajectories_per_iter),
         (cfg.num_envs >= 0, "num_envs", ">= 0 (0: trajectories_per_iter)", cfg.num_envs),
