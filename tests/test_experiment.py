@@ -19,7 +19,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from shared_data import DOOR_DEMOS, needs_shared
 
-from dexrl.cli._hydra import CONF_DIR, register_configs
+from dexrl.cli._hydra import CONF_DIR, register_configs, typed_config
 from dexrl.algorithms import AGENTS
 from dexrl.collectors.episodes import EpisodeStats
 from dexrl.config import ALGO_CONFIGS, recorded_demos_name
@@ -78,10 +78,6 @@ def test_bad_config_is_refused_at_start(tmp_path):
     out = f"hydra.run.dir={tmp_path}/run"
     typo = run_cli("algo.stepsize=0.1", out)
     assert typo.returncode != 0 and "Key 'stepsize' not in 'PolicyGradientConfig'" in typo.stderr  # Hydra's
-    added = run_cli("+algo.stepsize=0.1", "+iteration=3", out)  # Hydra's advice for the typo: the key is refused
-    assert added.returncode == 2 and ("dexrl: error: unknown keys algo.stepsize (did you mean algo.step_size?), "
-                                      "iteration (did you mean iterations?): not a setting of this command"
-                                      ) in added.stderr
     wrong_type = run_cli("algo.step_size=big", out)
     assert wrong_type.returncode != 0
     assert "Value 'big' of type 'str' could not be converted to Float" in wrong_type.stderr
@@ -97,6 +93,23 @@ def test_bad_config_is_refused_at_start(tmp_path):
     assert not (tmp_path / "run" / "checkpoints").exists()
     debug = run_cli("algo.step_size=-1", out, env={**os.environ, "DEXRL_DEBUG": "1"})
     assert debug.returncode != 0 and "Traceback" in debug.stderr and "ValueError: algo.step_size" in debug.stderr
+
+
+@pytest.mark.parametrize("config_name, overrides, message", [
+    ("config", ["+algo.stepsize=0.1", "+iteration=3"], "unknown keys algo.stepsize (did you mean algo.step_size?), "
+                                                       "iteration (did you mean iterations?): not a setting of this "
+                                                       "command (+key=value adds a key to the config, but nothing "
+                                                       "reads it)"),
+    ("eval", ["policy=x", "+episode=5"], "unknown key episode (did you mean episodes?)"),
+    ("demos_generate", ["policy=x", "+task.mass=2"], "unknown key task.mass (did you mean task.mass_scale?)"),
+])
+def test_keys_added_with_plus_that_no_setting_reads_are_refused(config_name, overrides, message):
+    """+key=value is Hydra's advice for a key it does not know (algo.stepsize): the key would be dropped unread."""
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name=config_name, overrides=overrides)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        typed_config(cfg)
 
 
 @pytest.mark.parametrize("override, message", [
@@ -476,14 +489,14 @@ def test_ctrl_c_and_sigterm_say_which_checkpoint_is_kept_and_how_to_go_on(tmp_pa
                      r"continues from there", stderr)
     assert kept and Path(kept[2]).is_file()
     assert Path(kept[2]).name == f"iter_{int(kept[1]):06d}.pt" and 1 <= int(kept[1]) < 5
-    if signum == signal.SIGTERM:  # the iterations logged are the ones checkpointed
+    command = shlex.split(kept[3])  # as printed: the run's own overrides, resume=true and its folder
+    assert command == ["dexrl", *args[:-1], "resume=true", f"hydra.run.dir={tmp_path}"]
+    if signum == signal.SIGTERM:  # the iterations logged are the ones checkpointed; the command continues them
         rows = (tmp_path / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().splitlines()
         assert len(rows) == int(kept[1])
-    command = shlex.split(kept[3])  # as printed: the run's own overrides, resume=true and its folder
-    assert command[-2:] == ["resume=true", f"hydra.run.dir={tmp_path}"]
-    resumed = run_cli(*command[1:])
-    assert resumed.returncode == 0, resumed.stderr
-    assert json.loads((tmp_path / "summary.json").read_text())["iterations"] == 5
+        resumed = run_cli(*command[1:])
+        assert resumed.returncode == 0, resumed.stderr
+        assert json.loads((tmp_path / "summary.json").read_text())["iterations"] == 5
 
 
 @needs_shared

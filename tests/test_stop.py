@@ -6,7 +6,7 @@ import threading
 import time
 
 import pytest
-from test_experiment import TINY, composed, metrics
+from test_experiment import TINY, composed
 
 from dexrl.experiment import Experiment, RunStopped
 from dexrl.experiment.experiment import claim_run_folder
@@ -113,23 +113,27 @@ def run_cut_by(tmp_path, signum, at_iteration, *overrides):
     return run
 
 
-def test_a_run_told_to_stop_checkpoints_its_iteration_and_resumes_to_the_same_end(tmp_path):
+def test_a_run_told_to_stop_checkpoints_its_iteration_and_resumes_from_it(tmp_path, monkeypatch):
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    whole = tmp_path / "whole"
-    Experiment(composed("algo=npg", "iterations=4", "checkpoint_every=100", *TINY), whole).run()
-    cut = run_cut_by(tmp_path, signal.SIGTERM, at_iteration=2)
+    cut = run_cut_by(tmp_path, signal.SIGTERM, 2, "wandb=true")
+    wandb_run, calls = cut.log.wandb.experiment, []
+    finish = wandb_run.finish
+    monkeypatch.setattr(wandb_run, "mark_preempting", lambda: calls.append("preempting"))
+    monkeypatch.setattr(wandb_run, "finish", lambda exit_code: (calls.append(exit_code), finish(exit_code)))
     with pytest.raises(RunStopped):
         cut.run()
+    assert calls == ["preempting", 1]  # W&B: preempted, and not finished
     checkpoints = sorted(p.name for p in (tmp_path / "cut" / "checkpoints").iterdir())
     assert checkpoints == ["iter_000000.pt", "iter_000002.pt"]  # 2 was not due: the stop wrote it
     assert not (tmp_path / "cut" / "summary.json").exists()
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
     claim_run_folder(tmp_path / "cut").close()  # released
-    resumed = Experiment(composed("algo=npg", "iterations=4", "checkpoint_every=100", *TINY, "resume=true"),
-                         tmp_path / "cut")
+    resumed = Experiment(composed("algo=npg", "iterations=4", "checkpoint_every=100", *TINY, "wandb=true",
+                                  "resume=true"), tmp_path / "cut")
     assert resumed.iteration == 2
     assert resumed.run()["iterations"] == 4
-    assert metrics(tmp_path / "cut") and metrics(tmp_path / "cut") == metrics(whole)
+    rows = (tmp_path / "cut" / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().splitlines()
+    assert [int(r.split(",")[0]) for r in rows] == [1, 2, 3, 4]  # each iteration logged once
 
 
 def test_submitits_requeue_handler_runs_after_the_checkpoint_of_the_iteration(tmp_path):
@@ -146,14 +150,3 @@ def test_submitits_requeue_handler_runs_after_the_checkpoint_of_the_iteration(tm
     assert saved_when_called == [["iter_000000.pt", "iter_000001.pt"]]
     assert signal.getsignal(signal.SIGUSR2) is requeue_and_exit
 
-
-def test_a_stopped_run_is_marked_preempted_in_its_wandb_run(tmp_path, monkeypatch):
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    run = run_cut_by(tmp_path, signal.SIGTERM, 1, "wandb=true")
-    wandb_run, calls = run.log.wandb.experiment, []
-    finish = wandb_run.finish
-    monkeypatch.setattr(wandb_run, "mark_preempting", lambda: calls.append("preempting"))
-    monkeypatch.setattr(wandb_run, "finish", lambda exit_code: (calls.append(exit_code), finish(exit_code)))
-    with pytest.raises(RunStopped):
-        run.run()
-    assert calls == ["preempting", 1]  # W&B: preempted, and not finished

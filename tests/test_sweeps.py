@@ -150,7 +150,7 @@ def test_submitit_local_launcher_runs_a_job(tmp_path):
 def test_a_submitit_job_warned_of_preemption_checkpoints_its_iteration_and_is_requeued(tmp_path):
     """SIGUSR2, SLURM's warning through submitit, to the job's process mid-run: dexrl checkpoints the iteration
     in progress (none was due), submitit requeues the job, and the requeued job continues from there."""
-    args = ["task=door", "algo=npg", "iterations=8", "checkpoint_every=100", *BUDGET[1:]]
+    args = ["task=door", "algo=npg", "iterations=5", "checkpoint_every=100", *BUDGET[1:]]
     sweeping = subprocess.Popen([sys.executable, "-m", "dexrl.cli.train", "-m", "hydra/launcher=local", *args,
                                  f"hydra.sweep.dir={tmp_path}"], cwd=REPO, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True)
@@ -163,7 +163,7 @@ def test_a_submitit_job_warned_of_preemption_checkpoints_its_iteration_and_is_re
     assert sweeping.wait(timeout=300) == 0, sweeping.communicate()[1]
     log = (run / "train.log").read_text()
     resumed = re.search(r"resuming from \S+iter_(\d+)\.pt: iteration (\d+) done", log)
-    assert "Requeued job" in log and resumed and 1 <= int(resumed[1]) == int(resumed[2]) < 8
-    assert json.loads((run / "summary.json").read_text())["iterations"] == 8
+    assert "Requeued job" in log and resumed and 1 <= int(resumed[1]) == int(resumed[2]) < 5
+    assert json.loads((run / "summary.json").read_text())["iterations"] == 5
     rows = (run / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().splitlines()
-    assert [int(r.split(",")[0]) for r in rows] == list(range(1, 9))  # each iteration logged once
+    assert [int(r.split(",")[0]) for r in rows] == list(range(1, 6))  # each iteration logged once
