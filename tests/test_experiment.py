@@ -499,6 +499,16 @@ def test_ctrl_c_and_sigterm_say_which_checkpoint_is_kept_and_how_to_go_on(tmp_pa
         assert json.loads((tmp_path / "summary.json").read_text())["iterations"] == 5
 
 
+@pytest.mark.parametrize("folder", ["/tmp/runs/seed0", "/home/me/dexrl (copy)/runs,1", "/x/it's=[1]#", "/a\\b"])
+def test_the_printed_resume_command_names_any_run_folder_as_hydra_reads_it_back(folder):
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from dexrl.cli.train import _hydra_string
+
+    override = OverridesParser.create().parse_override(f"hydra.run.dir={_hydra_string(folder)}")
+    assert override.value() == folder  # not a sweep over the ',' nor a parse error at the '('
+
+
 @needs_shared
 def test_killed_run_resumes_to_the_same_end(tmp_path):
     """SIGKILL after the second checkpoint; resume=true ends with the uninterrupted run's metrics and policy."""

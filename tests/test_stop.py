@@ -21,16 +21,32 @@ def restore_handlers():
         signal.signal(s, handler)
 
 
-def test_a_signal_waits_for_the_safe_point_then_ends_the_run():
+def nothing():
+    pass
+
+
+def test_a_signal_waits_for_the_safe_point_checkpoints_there_then_ends_the_run():
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    saved = []
     with StopOnSignal() as stop:
+        stop.safe_point(lambda: saved.append("due"))
+        stop.safe_point(lambda: saved.append("not due"), due=False)
         os.kill(os.getpid(), signal.SIGTERM)  # the default would end this process here
-        assert stop.pending == signal.SIGTERM
+        assert stop.pending == signal.SIGTERM and saved == ["due"]
         with pytest.raises(RunStopped) as stopped:
-            stop.act()
+            stop.safe_point(lambda: saved.append("the stop's"), due=False)
+    assert saved == ["due", "the stop's"]
     assert (stopped.value.signum, stopped.value.at_once, stopped.value.exit_code) == (signal.SIGTERM, False, 143)
-    assert str(stopped.value) == "SIGTERM" and stop.pending is None
+    assert str(stopped.value) == "SIGTERM" and stop.pending is None and stop.acted == signal.SIGTERM
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # given back
+
+
+def test_a_signal_during_the_checkpoint_waits_for_the_next_safe_point():
+    with StopOnSignal() as stop:
+        stop.safe_point(lambda: os.kill(os.getpid(), signal.SIGTERM))
+        assert stop.pending == signal.SIGTERM  # not acted on: the iteration it ends is not this one
+        with pytest.raises(RunStopped):
+            stop.safe_point(nothing, due=False)
 
 
 def test_a_second_signal_stops_at_once():
@@ -48,11 +64,20 @@ def test_an_earlier_handler_is_called_at_the_safe_point_and_may_let_training_go_
     with StopOnSignal() as stop:
         os.kill(os.getpid(), signal.SIGUSR2)
         assert calls == [] and stop.pending == signal.SIGUSR2
-        stop.act()  # the handler returns: nothing stops
-        assert calls == [signal.SIGUSR2] and stop.pending is None
-        stop.act()
+        stop.safe_point(nothing, due=False)  # the handler returns: nothing stops
+        assert calls == [signal.SIGUSR2] and stop.pending is None and stop.acted is None
+        stop.safe_point(nothing, due=False)
         assert calls == [signal.SIGUSR2]
     assert signal.getsignal(signal.SIGUSR2) is earlier
+
+
+def test_a_signal_noted_when_no_safe_point_follows_is_handed_on_as_the_block_ends():
+    calls = []
+    signal.signal(signal.SIGUSR2, lambda signum, frame: calls.append(signum))
+    with StopOnSignal():
+        os.kill(os.getpid(), signal.SIGUSR2)
+        assert calls == []
+    assert calls == [signal.SIGUSR2]
 
 
 def test_a_signal_of_another_kind_acts_at_once_and_leaves_the_first_noted():
@@ -63,7 +88,7 @@ def test_a_signal_of_another_kind_acts_at_once_and_leaves_the_first_noted():
         os.kill(os.getpid(), signal.SIGUSR2)
         os.kill(os.getpid(), signal.SIGTERM)
         assert calls == ["bypass"] and stop.pending == signal.SIGUSR2
-        stop.act()
+        stop.safe_point(nothing, due=False)
     assert calls == ["bypass", "requeue"]
 
 
@@ -76,11 +101,11 @@ def test_an_iteration_that_outlasts_the_grace_is_stopped_at_once():
         while not calls and time.monotonic() < deadline:
             time.sleep(0.01)  # an iteration in progress
         assert calls == [signal.SIGUSR2] and stop.pending is None  # submitit's requeue ran in time
-        stop.act()
+        stop.safe_point(nothing, due=False)
     assert calls == [signal.SIGUSR2]
     with StopOnSignal(grace_s=0.2) as stop:  # a safe point in time: the signal is not sent again
         os.kill(os.getpid(), signal.SIGUSR2)
-        stop.act()
+        stop.safe_point(nothing, due=False)
         time.sleep(0.5)
     assert calls == [signal.SIGUSR2] * 2
 
@@ -136,7 +161,7 @@ def test_a_run_told_to_stop_checkpoints_its_iteration_and_resumes_from_it(tmp_pa
     assert [int(r.split(",")[0]) for r in rows] == [1, 2, 3, 4]  # each iteration logged once
 
 
-def test_submitits_requeue_handler_runs_after_the_checkpoint_of_the_iteration(tmp_path):
+def test_submitits_requeue_handler_runs_after_the_checkpoint_of_the_iteration(tmp_path, monkeypatch):
     """submitit handles SIGUSR2 by requeueing the job and exiting: dexrl lets it, once the iteration is saved."""
     saved_when_called = []
 
@@ -145,8 +170,13 @@ def test_submitits_requeue_handler_runs_after_the_checkpoint_of_the_iteration(tm
         raise SystemExit(-1)
 
     signal.signal(signal.SIGUSR2, requeue_and_exit)
+    run, closed = run_cut_by(tmp_path, signal.SIGUSR2, 1), []
+    close = run.log.close
+    monkeypatch.setattr(run.log, "close", lambda failed, preempted: (closed.append((failed, preempted)),
+                                                                     close(failed, preempted)))
     with pytest.raises(SystemExit):
-        run_cut_by(tmp_path, signal.SIGUSR2, at_iteration=1).run()
+        run.run()
     assert saved_when_called == [["iter_000000.pt", "iter_000001.pt"]]
+    assert closed == [(False, True)]  # its logs closed as preempted, not failed
     assert signal.getsignal(signal.SIGUSR2) is requeue_and_exit
 

@@ -12,6 +12,7 @@ Ctrl-C stops a run at once; SIGTERM (SIGUSR1/2) at the end of its iteration, che
 
 import logging
 import os
+import re
 import shlex
 import sys
 from pathlib import Path
@@ -59,7 +60,14 @@ def resume_command(run_dir: Path) -> str:
     """This run's command line with resume=true: the same overrides (a resumed run must be the same run),
     and its folder."""
     given = [o for o in HydraConfig.get().overrides.task if o.split("=", 1)[0].lstrip("+~") != "resume"]
-    return shlex.join(["dexrl", *given, "resume=true", f"hydra.run.dir={run_dir}"])
+    return shlex.join(["dexrl", *given, "resume=true", f"hydra.run.dir={_hydra_string(str(run_dir))}"])
+
+
+def _hydra_string(value: str) -> str:
+    """value as a Hydra override reads it back: quoted unless plain (a ',' would make a sweep, '(' an error)."""
+    if re.fullmatch(r"[\w./-]+", value):
+        return value
+    return "'" + value.replace("'", "\\'") + "'"
 
 
 def _flat(value) -> str:

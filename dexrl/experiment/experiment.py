@@ -207,6 +207,7 @@ class Experiment:
         self.iteration, self.env_steps, self.wall_time, self.history = 0, 0, 0.0, []
         self._learning_time = 0.0  # of the current iteration, spent learning (not sampling)
         self.started = False  # BC pretraining done
+        self._released = False  # logs, sampler and folder lock let go of (_release)
         wandb_id = None
         if resume_from is not None:
             wandb_id = self._restore(load_checkpoint(resume_from))
@@ -339,17 +340,18 @@ class Experiment:
         goes on: the next run in this process (a sweep's next job) starts afresh."""
         if self.finished is not None:
             return self.finished
+        stop = StopOnSignal()
         try:
-            with StopOnSignal() as stop:
-                return self._train(stop)
-        except RunStopped:  # told to stop (SIGTERM): cut off, to be resumed
-            self._release(preempted=True)
-            raise
-        except BaseException:
-            self._release(failed=True)
+            with stop:
+                self._train(stop)
+                summary = self.finish()
+                stop.safe_point(lambda: None, due=False)  # a signal while finishing: it acts on the ended run
+            return summary
+        except BaseException:  # told to stop (SIGTERM, submitit's requeue): cut off, to be resumed; else failed
+            self._release(failed=stop.acted is None, preempted=stop.acted is not None)
             raise
 
-    def _train(self, stop: StopOnSignal) -> dict:
+    def _train(self, stop: StopOnSignal) -> None:
         """The loop; at the end of every iteration, if a signal asked the run to stop, a checkpoint
         and then the signal's own action (stop.py)."""
         cfg = self.cfg
@@ -360,8 +362,7 @@ class Experiment:
             self.wall_time += time.perf_counter() - start
             self.started = True
             self._record(metrics)
-            self.checkpoint()
-            stop.act()
+            stop.safe_point(self.checkpoint)
         iterations = planned_iterations(cfg)
         bar = tqdm(total=iterations, initial=self.iteration, disable=not cfg.progress, desc=cfg.task.name,
                    dynamic_ncols=True)
@@ -384,11 +385,8 @@ class Experiment:
             bar.update(1)
             bar.set_postfix(success=f"{stats.success_rate:.2f}", ret=f"{stats.mean_return:.0f}",
                             sps=f"{metrics['time/steps_per_s']:.0f}")
-            if self._due(cfg.checkpoint_every) or stop.pending is not None:
-                self.checkpoint()
-            stop.act()
+            stop.safe_point(self.checkpoint, self._due(cfg.checkpoint_every))
         bar.close()
-        return self.finish()
 
     def finish(self) -> dict:
         last_eval = next((r["eval/success_rate"] for r in reversed(self.history) if "eval/success_rate" in r), None)
@@ -407,7 +405,11 @@ class Experiment:
         return summary
 
     def _release(self, failed: bool = False, preempted: bool = False) -> None:
-        """Close the logs (the W&B run marked failed or preempted if so), the sampler and the run folder's lock."""
+        """Close the logs (the W&B run marked failed or preempted if so), the sampler and the run folder's lock;
+        once (a signal may stop a run that has just finished)."""
+        if self._released:
+            return
+        self._released = True
         self.log.close(failed, preempted)
         self.sampler.shutdown()
         self._lock.close()
