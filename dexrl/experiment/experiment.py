@@ -46,7 +46,7 @@ from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, S
                           latest_checkpoint)
 from .checkpoint import load_checkpoint, save_checkpoint, write_atomically, write_text_atomically
 from .run_log import RunLog
-from .stop import RunStopped, StopOnSignal
+from .stop import StopOnSignal
 
 LOGGER = logging.getLogger(__name__)
 SUCCESS_GOAL = 0.9
