@@ -160,7 +160,8 @@ def test_a_submitit_job_warned_of_preemption_checkpoints_its_iteration_and_is_re
         time.sleep(0.05)
     job = subprocess.run(["pgrep", "-f", f"submitit.core._submit {tmp_path}"], capture_output=True, text=True)
     os.kill(int(job.stdout.split()[0]), signal.SIGUSR2)
-    assert sweeping.wait(timeout=300) == 0, sweeping.communicate()[1]
+    stderr = sweeping.communicate(timeout=300)[1]
+    assert sweeping.returncode == 0, stderr
     log = (run / "train.log").read_text()
     resumed = re.search(r"resuming from \S+iter_(\d+)\.pt: iteration (\d+) done", log)
     assert "Requeued job" in log and resumed and 1 <= int(resumed[1]) == int(resumed[2]) < 5
