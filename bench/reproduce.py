@@ -33,6 +33,7 @@ import sys
 from pathlib import Path
 
 from dexrl.config import run_name
+from dexrl.demos import expert_demos_file
 from dexrl.report.scalars import read_scalars
 from dexrl.run_folder import SUMMARY_FILE
 
@@ -74,7 +75,7 @@ def run(command: list[str]) -> None:
 
 def expert_demos(task: str, out: Path, experts: Path, episodes: int) -> Path:
     """<out>/demos/<task>-expert-v0.hdf5, made from the released expert first if it is not there."""
-    path = out / "demos" / f"{task}-expert-v0.hdf5"
+    path = out / "demos" / expert_demos_file(task)
     if not path.is_file():
         policy = experts / f"{task}-v0.pickle"
         if not policy.is_file():

@@ -267,6 +267,13 @@ def seed_check(seed: int) -> tuple:
     return (0 <= seed < 2**32, "seed", "an integer in [0, 2**32)", seed)
 
 
+def fixed_scale(key: str, scale, why: str) -> float:
+    """A task's mass or size scale that must be one value, not a [low, high] range: why says what to do."""
+    if not isinstance(scale, (int, float)):
+        raise ValueError(f"{key} is a range ({scale}): {why}")
+    return float(scale)
+
+
 def one_of(key: str, value, choices: Sequence[str]) -> tuple:
     """The refuse_bad_values check that value is one of choices."""
     return (value in choices, key, " or ".join(choices), value)

@@ -117,10 +117,10 @@ def typed_config(cfg):
     """The composed config as its dataclasses. A key they do not have (added with +key=value, which Hydra
     suggests for a key it does not know) would be dropped without a word: it is refused, naming it."""
     typed = OmegaConf.to_object(cfg)
-    unknown = _unknown_keys(OmegaConf.to_container(cfg, resolve=False), dataclasses.asdict(typed))
+    known = dataclasses.asdict(typed)
+    unknown = _unknown_keys(OmegaConf.to_container(cfg, resolve=False), known)
     if unknown:
-        hints = [f"{k} (did you mean {close[0]}?)" if close else k
-                 for k in unknown for close in [difflib.get_close_matches(k, _keys(dataclasses.asdict(typed)), 1)]]
+        hints = [_with_closest(key, _keys(known)) for key in unknown]
         raise ValueError(f"unknown key{'s' if len(unknown) > 1 else ''} {', '.join(hints)}: not a setting of this "
                          "command (+key=value adds a key to the config, but nothing reads it)")
     return typed
@@ -134,6 +134,11 @@ def _unknown_keys(given: dict, known: dict, prefix: str = "") -> list[str]:
         elif isinstance(value, dict) and isinstance(known[key], dict):
             out += _unknown_keys(value, known[key], f"{prefix}{key}.")
     return out
+
+
+def _with_closest(key: str, keys: list[str]) -> str:
+    closest = difflib.get_close_matches(key, keys, 1)
+    return f"{key} (did you mean {closest[0]}?)" if closest else key
 
 
 def _keys(tree: dict, prefix: str = "") -> list[str]:

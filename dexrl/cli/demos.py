@@ -27,8 +27,8 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 
-from ..config import GenerateConfig, ReplayConfig, refuse_bad_values, seed_check, thread_checks
-from ..demos import HDF5_SUFFIXES, check_replayable, load_demos, save_demos
+from ..config import GenerateConfig, ReplayConfig, fixed_scale, refuse_bad_values, seed_check, thread_checks
+from ..demos import HDF5_SUFFIXES, check_replayable, expert_demos_file, load_demos, save_demos
 from ..demos.generate import GenerateResult, GenerationFailed, generate
 from ..demos.replay import replay_demos
 from ..envs import check_scales
@@ -71,22 +71,21 @@ def run_generate(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateR
                        (config.max_attempts >= 0, "max_attempts", ">= 0 (0: 20 x episodes)", config.max_attempts)])
     task = config.task
     check_scales(task.name, task.mass_scale, task.size_scale, names=("task.mass_scale", "task.size_scale"))
-    for key, scale in (("task.mass_scale", task.mass_scale), ("task.size_scale", task.size_scale)):
-        if not isinstance(scale, (int, float)):
-            raise ValueError(f"{key} is a range ({scale}): demos are made at one fixed scaling, which a replay "
-                             "sets again (the files record no per-episode scale)")
-    out = Path(config.out) if config.out else run_dir / f"{task.name}-expert-v0.hdf5"
+    why = "demos are made at one fixed scaling, which a replay sets again (the files record no per-episode scale)"
+    scales = {"mass_scale": fixed_scale("task.mass_scale", task.mass_scale, why),
+              "size_scale": fixed_scale("task.size_scale", task.size_scale, why)}
+    out = Path(config.out) if config.out else run_dir / expert_demos_file(task.name)
     check_output_file(out)
     torch.set_num_threads(config.torch_threads)
     try:
         result = generate(task.name, config.policy, config.episodes, config.noise, config.seed,
                           max_attempts=config.max_attempts or None, noise_units=config.noise_units,
-                          threads=config.threads, mass_scale=float(task.mass_scale), size_scale=float(task.size_scale))
+                          threads=config.threads, **scales)
     except GenerationFailed as e:  # a user error: the wrong policy, or too much noise
         raise ValueError(str(e)) from None
     metadata = {"source": "dexrl-demos generate", "policy": str(config.policy), "noise": config.noise,
                 "noise_units": config.noise_units, "seed": config.seed, "episodes_attempted": result.attempted,
-                "mass_scale": float(task.mass_scale), "size_scale": float(task.size_scale)}
+                **scales}
     return save_demos(out, result.demos, config.task.name, metadata), result
 
 

@@ -19,7 +19,7 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 
-from ..config import EvalConfig, one_of, refuse_bad_values, seed_check, thread_checks
+from ..config import EvalConfig, fixed_scale, one_of, refuse_bad_values, seed_check, thread_checks
 from ..envs import REWARDS, check_scales, check_task, make_env
 from ..evaluation import MAX_EVAL_ENVS, eval_num_envs, evaluate
 from ..policies import load_task_policy, policy_actor
@@ -85,16 +85,11 @@ def run_eval(cfg: EvalConfig, out_dir: Path, actor=None) -> dict:
     return result
 
 
-def _fixed(key: str, scale) -> float:
-    if not isinstance(scale, (int, float)):
-        raise ValueError(f"{key} is a range ({scale}): give the grid's values for it (grid.mass, grid.size)")
-    return float(scale)
-
-
 def _grid_axes(cfg: EvalConfig) -> tuple[list[float], list[float]]:
     """The grid's masses and sizes; an axis not given is the task's one fixed scale."""
-    return (cfg.grid.mass or [_fixed("task.mass_scale", cfg.task.mass_scale)],
-            cfg.grid.size or [_fixed("task.size_scale", cfg.task.size_scale)])
+    why = "give the grid's values for it (grid.mass, grid.size)"
+    return (cfg.grid.mass or [fixed_scale("task.mass_scale", cfg.task.mass_scale, why)],
+            cfg.grid.size or [fixed_scale("task.size_scale", cfg.task.size_scale, why)])
 
 
 def run_grid(cfg: EvalConfig, out_dir: Path, actor=None) -> list[dict]:

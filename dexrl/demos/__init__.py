@@ -9,6 +9,11 @@ from .hand_dapg import load_hand_dapg_demos
 from .minari import DatasetNotFoundError, find_minari_dataset, is_dataset_id, load_minari_demos
 from .store import demo_file_attrs, load_dexrl_demos, read_hdf5_episodes, save_demos
 
+
+def expert_demos_file(task: str) -> str:
+    """The file name of a task's expert-made demos (conf/demos/expert.yaml reads <data dir>/<it>)."""
+    return f"{task}-expert-v0.hdf5"
+
 PICKLE_SUFFIXES = (".pickle", ".pkl")
 HDF5_SUFFIXES = (".hdf5", ".h5")
 
@@ -118,6 +123,7 @@ __all__ = [
     "DatasetNotFoundError",
     "check_replayable",
     "demo_file_attrs",
+    "expert_demos_file",
     "find_minari_dataset",
     "is_dataset_id",
     "load_demos",

@@ -36,7 +36,7 @@ from tqdm import tqdm
 from .._errors import first_line
 from ..algorithms import algorithm_checks, build_agent
 from ..collectors import EpisodeSampler, EpisodeStats, episode_stats
-from ..demos import HDF5_SUFFIXES, check_replayable, load_demos
+from ..demos import HDF5_SUFFIXES, check_replayable, expert_demos_file, load_demos
 from ..demos.minari import is_dataset_id
 from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, one_of, refuse_bad_values, saved_demos_name,
@@ -144,7 +144,7 @@ def missing_demos_hint(task: str, path: str) -> str:
     if Path(path).suffix.lower() in HDF5_SUFFIXES:
         hint = f"make it from an expert with `dexrl-demos generate task={task} policy=<expert> out={path}`"
     else:
-        expert_demos = Path(os.environ.get("DEXRL_DATA_DIR", "data")) / f"{task}-expert-v0.hdf5"  # demos=expert's
+        expert_demos = Path(os.environ.get("DEXRL_DATA_DIR", "data")) / expert_demos_file(task)  # demos=expert's
         hint = (f"make some from an expert with `dexrl-demos generate task={task} policy=<expert> "
                 f"out={expert_demos}`, then demos=expert")
     if not is_dataset_id(path):

@@ -106,10 +106,9 @@ class StopOnSignal:
 
     def _act(self, signum: int, frame, at_once: bool) -> None:
         previous = self._previous.get(signum, signal.SIG_DFL)
+        self.acted = signum  # a stop, or submitit's requeue and exit: the run is preempted, not failed
         if not callable(previous):  # SIG_DFL: these signals' default ends the process
-            self.acted = signum
             raise RunStopped(signum, at_once)
         LOGGER.warning("%s: calling the handler installed before the run", signal.Signals(signum).name)
-        self.acted = signum  # submitit's requeue exits: the run is preempted, not failed
         previous(signum, frame)
         self.acted = None  # it returned: the run goes on
