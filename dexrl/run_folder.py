@@ -1,4 +1,4 @@
-"""What a dexrl run folder holds, by name, and how its metric files' lines read.
+"""What a dexrl run folder holds, by name, how its metric files' lines read, and the refusal to train in another's.
 
 Written by dexrl.experiment (and, for a failed sweep job, dexrl.cli), read by
 dexrl-report, dexrl-eval and resume=true. No torch: the report
@@ -15,6 +15,14 @@ LOCK_FILE = "run.lock"  # locked (flock) by the process that trains the run
 FAILURE_FILE = "error.txt"  # a failed sweep job's error
 POLICY_FILE = "policy.pt"  # the policy at the end of the run
 CHECKPOINT_DIR = "checkpoints"  # iter_<iteration>.pt, the newest few
+
+
+class RunRefused(ValueError):
+    """The run folder holds another run (or one in use): none of its files was touched by dexrl.
+
+    In a sweep no error.txt is written for it, which would mark that other run failed
+    (Hydra itself rewrites the folder's .hydra/ and adds to its train.log before dexrl starts).
+    """
 
 
 def checkpoint_name(iteration: int) -> str:

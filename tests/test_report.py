@@ -433,13 +433,19 @@ def test_a_seed_found_in_two_folders_is_flagged_on_both(tmp_path):
     assert f"warning {a}: seed 0 of this method is also in {b}" in p.stderr
 
 
-def test_the_report_never_imports_the_training_code(sweep, tmp_path):
-    code = (f"import sys; from dexrl.report import write_report; write_report([{str(sweep)!r}], {str(tmp_path)!r}); "
+@pytest.mark.parametrize("entry", ["library", "cli"])
+def test_the_report_never_imports_the_training_code(sweep, tmp_path, entry):
+    """dexrl-report starts in a second, not after loading torch, torchrl, MuJoCo and Hydra."""
+    call = {"library": f"from dexrl.report import write_report; write_report([{str(sweep)!r}], {str(tmp_path)!r})",
+            "cli": f"from dexrl.cli.report import main; main([{str(sweep)!r}, '--out', {str(tmp_path)!r}])"}[entry]
+    code = (f"import sys; {call}; "
             "loaded = [m for m in sys.modules if m.split('.')[0] in ('torch', 'torchrl', 'mujoco', 'hydra') "
-            "or m.startswith(('dexrl.envs', 'dexrl.experiment', 'dexrl.algorithms', 'dexrl.cli'))]; print(loaded)")
+            "or m.startswith(('dexrl.envs', 'dexrl.experiment', 'dexrl.algorithms', 'dexrl.cli._hydra'))]; "
+            "print(loaded)")
     p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.strip() == "[]"
+    assert p.stdout.strip().splitlines()[-1] == "[]"
+    assert (tmp_path / "report.html").is_file()
 
 
 def test_eleven_methods_get_eleven_colours():

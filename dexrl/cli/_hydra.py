@@ -1,26 +1,20 @@
-"""What every entry point shares: where conf/ is, and clear errors instead of tracebacks."""
+"""What every Hydra entry point shares: where conf/ is, the schemas, the resolvers, the typed config."""
 
 import dataclasses
 import difflib
-import functools
 import os
-import sys
-import traceback
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from hydra.core.hydra_config import HydraConfig
-from hydra.types import RunMode
 from omegaconf import MISSING, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
 
-from .._errors import first_line
 from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig,
                       demos_read, run_name)
-from ..experiment import RunRefused
-from ..run_folder import FAILURE_FILE
+from ._errors import friendly_errors, sweeping
+
+__all__ = ["CONF_DIR", "friendly_errors", "register_configs", "typed_config"]
 
 
 def _conf_dir() -> Path:
@@ -34,9 +28,6 @@ def _conf_dir() -> Path:
 
 CONF_DIR = _conf_dir()
 
-# errors a user can fix: bad input files, sizes, values (anything else is a bug: its traceback is shown)
-USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
-
 
 def threads_per_job(n_jobs: int) -> int:
     """MuJoCo threads for each of n_jobs runs side by side (joblib's n_jobs: -1 one per core)."""
@@ -49,68 +40,7 @@ def threads_per_job(n_jobs: int) -> int:
 OmegaConf.register_new_resolver("dexrl.threads_per_job", threads_per_job, replace=True)
 OmegaConf.register_new_resolver("dexrl.run_name", run_name, replace=True)
 OmegaConf.register_new_resolver("dexrl.demos_read", demos_read, replace=True)
-
-
-def sweeping() -> bool:
-    """Whether this is one job of a sweep (-m): `resume`'s default, so that a sweep run again skips its finished runs."""
-    return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
-
-
 OmegaConf.register_new_resolver("dexrl.sweeping", sweeping, replace=True)
-
-
-def _sweep_failure_file() -> Optional[Path]:
-    """Where this job records its error if it is one job of a sweep (-m), else None."""
-    if not sweeping():
-        return None
-    return Path(HydraConfig.get().runtime.output_dir) / FAILURE_FILE
-
-
-def friendly_errors(prog: str):
-    """Print 'prog: error: message' and exit 2 for a user error, before any work is lost.
-
-    Ctrl-C prints 'prog: interrupted' and exits 130 (the shell's code for SIGINT), without a traceback.
-
-    In a sweep, a job's error is written to error.txt in its run folder and
-    raised instead, so that Hydra marks that job failed and runs the others;
-    a RunRefused leaves the folder's error.txt as it was (none, or the earlier
-    failure of the run in it), since that run is another's.
-    """
-
-    def wrap(fn):
-        @functools.wraps(fn)
-        def run(*args, **kwargs):
-            failure = _sweep_failure_file()
-            earlier = None  # an earlier attempt's error: gone once this one runs
-            if failure is not None and failure.is_file():
-                earlier = failure.read_text(errors="replace")
-                failure.unlink()
-            try:
-                return fn(*args, **kwargs)
-            except KeyboardInterrupt:
-                if os.environ.get("DEXRL_DEBUG"):
-                    raise
-                print(f"{prog}: interrupted", file=sys.stderr)
-                sys.exit(130)
-            except Exception as e:
-                message = str(e.args[0]) if isinstance(e, KeyError) and e.args else first_line(e)
-                message = message or type(e).__name__
-                if failure is not None:
-                    if not isinstance(e, RunRefused):
-                        failure.parent.mkdir(parents=True, exist_ok=True)
-                        failure.write_text(f"{message}\n\n{traceback.format_exc()}")
-                    elif earlier is not None:  # the folder's own run failed before: it still has
-                        failure.write_text(earlier)
-                    print(f"{prog}: error in {failure.parent}: {message}", file=sys.stderr)
-                    raise
-                if not isinstance(e, USER_ERRORS) or os.environ.get("DEXRL_DEBUG"):
-                    raise
-                print(f"{prog}: error: {message} (DEXRL_DEBUG=1 shows the traceback)", file=sys.stderr)
-                sys.exit(2)
-
-        return run
-
-    return wrap
 
 
 def typed_config(cfg):

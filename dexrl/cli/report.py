@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..report import write_report
 from ..report.runs import run_counts
-from ._hydra import friendly_errors
+from ._errors import friendly_errors
 
 
 def main(argv=None) -> None:

@@ -42,8 +42,8 @@ from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, one_of, refuse_bad_values, saved_demos_name,
                       seed_check, thread_checks)
 from ..evaluation import eval_num_envs, evaluate
-from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, SUMMARY_FILE, checkpoint_iteration,
-                          latest_checkpoint)
+from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, SUMMARY_FILE, RunRefused,
+                          checkpoint_iteration, latest_checkpoint)
 from .checkpoint import load_checkpoint, save_checkpoint, write_atomically, write_text_atomically
 from .run_log import RunLog
 from .stop import StopOnSignal
@@ -54,14 +54,6 @@ LOCK_ATTEMPTS = 5  # tries, 0.1 s apart, to lock a run folder before refusing it
 # threads: MuJoCo's results do not depend on it, and the update keeps the torch threads the run started with
 RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress", "threads"})
 NUMERIC_PACKAGES = ("mujoco", "torch", "torchrl", "tensordict", "numpy")  # what a run's numbers depend on
-
-
-class RunRefused(ValueError):
-    """The run folder holds another run (or one in use): none of its files was touched by dexrl.
-
-    In a sweep no error.txt is written for it, which would mark that other run failed
-    (Hydra itself rewrites the folder's .hydra/ and adds to its train.log before dexrl starts).
-    """
 
 
 def first_iteration_reaching(history: list[dict], key: str, goal: float = SUCCESS_GOAL) -> Optional[int]:

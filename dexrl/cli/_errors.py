@@ -1,0 +1,86 @@
+"""Clear errors instead of tracebacks, for every entry point; no Hydra, torch or MuJoCo at import
+(dexrl-report uses it without them)."""
+
+import functools
+import os
+import sys
+import traceback
+from pathlib import Path
+from typing import Optional
+
+from omegaconf.errors import OmegaConfBaseException
+
+from .._errors import first_line
+from ..run_folder import FAILURE_FILE, RunRefused
+
+# errors a user can fix: bad input files, sizes, values (anything else is a bug: its traceback is shown)
+USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
+
+
+def sweeping() -> bool:
+    """Whether this is one job of a sweep (-m): `resume`'s default, so that a sweep run again skips its finished runs.
+
+    A process that never imported Hydra (dexrl-report) is no Hydra job.
+    """
+    if "hydra" not in sys.modules:
+        return False
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+
+
+def _sweep_failure_file() -> Optional[Path]:
+    """Where this job records its error if it is one job of a sweep (-m), else None."""
+    if not sweeping():
+        return None
+    from hydra.core.hydra_config import HydraConfig
+
+    return Path(HydraConfig.get().runtime.output_dir) / FAILURE_FILE
+
+
+def friendly_errors(prog: str):
+    """Print 'prog: error: message' and exit 2 for a user error, before any work is lost.
+
+    Ctrl-C prints 'prog: interrupted' and exits 130 (the shell's code for SIGINT), without a traceback.
+
+    In a sweep, a job's error is written to error.txt in its run folder and
+    raised instead, so that Hydra marks that job failed and runs the others;
+    a RunRefused leaves the folder's error.txt as it was (none, or the earlier
+    failure of the run in it), since that run is another's.
+    """
+
+    def wrap(fn):
+        @functools.wraps(fn)
+        def run(*args, **kwargs):
+            failure = _sweep_failure_file()
+            earlier = None  # an earlier attempt's error: gone once this one runs
+            if failure is not None and failure.is_file():
+                earlier = failure.read_text(errors="replace")
+                failure.unlink()
+            try:
+                return fn(*args, **kwargs)
+            except KeyboardInterrupt:
+                if os.environ.get("DEXRL_DEBUG"):
+                    raise
+                print(f"{prog}: interrupted", file=sys.stderr)
+                sys.exit(130)
+            except Exception as e:
+                message = str(e.args[0]) if isinstance(e, KeyError) and e.args else first_line(e)
+                message = message or type(e).__name__
+                if failure is not None:
+                    if not isinstance(e, RunRefused):
+                        failure.parent.mkdir(parents=True, exist_ok=True)
+                        failure.write_text(f"{message}\n\n{traceback.format_exc()}")
+                    elif earlier is not None:  # the folder's own run failed before: it still has
+                        failure.write_text(earlier)
+                    print(f"{prog}: error in {failure.parent}: {message}", file=sys.stderr)
+                    raise
+                if not isinstance(e, USER_ERRORS) or os.environ.get("DEXRL_DEBUG"):
+                    raise
+                print(f"{prog}: error: {message} (DEXRL_DEBUG=1 shows the traceback)", file=sys.stderr)
+                sys.exit(2)
+
+        return run
+
+    return wrap
