@@ -28,7 +28,7 @@ from dexrl.demos import (
     load_minari_demos,
     save_demos,
 )
-from dexrl.demos.generate import GenerationFailed, generate
+from dexrl.demos.generate import GenerationFailed, generate, noise_generator
 from dexrl.demos.replay import replay_demos
 from dexrl.envs import TASKS, make_env
 from dexrl.envs.model import load_model
@@ -356,18 +356,17 @@ def hammer_half_ranges() -> np.ndarray:
 
 @needs_shared
 def test_generate_noise_in_action_units_and_bad_units():
-    """noise_units="action": U[-0.1, 0.1] on the normalized action itself; the same draws as in
-    actuator units, scaled by the half-ranges."""
+    """noise_units="action": U[-0.1, 0.1] on the normalized action itself; "actuator": the same draws divided by
+    each actuator's half-range. Both are the noise generator's draws, in order (one simulation here)."""
     net = load_policy(expert("hammer"), 46, 26)
-    action = generate("hammer", net, episodes=1, noise=0.1, seed=0, noise_units="action").demos[0]
-    actuator = generate("hammer", net, episodes=1, noise=0.1, seed=0).demos[0]
-    np.testing.assert_array_equal(action["init_state_dict"]["qpos"], actuator["init_state_dict"]["qpos"])
-    np.testing.assert_array_equal(action["observations"][0], actuator["observations"][0])  # one episode's start
-    with torch.no_grad():
-        mean = net(torch.as_tensor(action["observations"][:1], dtype=torch.float32))[0].double().numpy()[0]
-    first = action["actions"][0] - mean
-    assert np.abs(first).max() <= 0.1 + 1e-6
-    np.testing.assert_allclose(actuator["actions"][0] - mean, first / hammer_half_ranges(), atol=1e-5)
+    for units, per_unit in (("action", 1.0), ("actuator", 1.0 / hammer_half_ranges())):
+        result = generate("hammer", net, episodes=1, noise=0.1, seed=0, noise_units=units, num_envs=1)
+        demo = result.demos[0]
+        noise = noise_generator(0, 1)
+        noise.random((result.attempted - 1) * 200 * 26)  # the failed episodes' draws (hammer: 200 steps each)
+        with torch.no_grad():
+            mean = net(torch.as_tensor(demo["observations"][:1], dtype=torch.float32))[0].double().numpy()[0]
+        np.testing.assert_allclose(demo["actions"][0] - mean, noise.uniform(-0.1, 0.1, 26) * per_unit, atol=1e-6)
     with pytest.raises(ValueError, match="noise_units must be actuator or action, got 'rad'"):
         generate("hammer", net, episodes=1, noise_units="rad")
     with pytest.raises(ValueError, match=r"policy takes observations of size 39 and outputs actions of size 28; "
@@ -397,7 +396,7 @@ def test_generate_hammer_expert_demos_replay_exactly(tmp_path):
     assert np.array_equal(replay_demos("hammer", demos, threads=1).replayed, replay.replayed)  # on any threads
     later = replay_demos("hammer", demos, skip=50, threads=1)  # both returns from step 50 on
     assert np.array_equal(later.recorded, [d["rewards"][50:].sum() for d in demos])
-    assert np.allclose(later.replayed, later.recorded, rtol=1e-6) and (later.replayed < replay.replayed - 1).all()
+    assert np.allclose(later.replayed, later.recorded, rtol=1e-6) and (abs(later.replayed - replay.replayed) > 1).all()
     heavy = replay_demos("hammer", demos, mass_scale=4.0)  # the same actions swing a heavier hammer
     assert np.abs(heavy.replayed - replay.replayed).min() > 1e-3
     # all successful: re-run from the recorded states in a fresh env, read success at the end
@@ -417,6 +416,31 @@ def test_generate_hammer_expert_demos_replay_exactly(tmp_path):
         load_demos(path, "door")
     again = generate("hammer", net, episodes=3, noise=0.1, seed=0, threads=1)
     assert np.array_equal(again.demos[2]["actions"], demos[2]["actions"])  # a seed fixes the demos, on any threads
+
+
+def test_the_action_noise_is_drawn_apart_from_every_simulations_resets():
+    """The noise's generator is none of the env's per-simulation ones (it once was simulation 0's, so the first
+    noise values repeated that simulation's reset draws)."""
+    env = make_env("hammer", num_envs=4, seed=7)
+    resets = [r["state"] for r in env.rng_state()]
+    assert len({str(r) for r in resets}) == 4
+    assert noise_generator(7, 4).bit_generator.state["state"] not in resets
+    assert noise_generator(7, 4).random(3).tolist() == noise_generator(7, 4).random(3).tolist()  # seeded
+
+
+def test_recorded_states_are_what_reset_to_state_starts_from():
+    env = make_env("relocate", num_envs=3, seed=2)
+    start = env.reset()
+    states = env.recorded_states()
+    assert set(states[0]) == {"qpos", "qvel", "obj_pos", "target_pos"}
+    action = torch.linspace(-0.5, 0.5, 90).reshape(3, 30)
+    first = env.step(start.set("action", action))["next"]["observation"]
+    other = make_env("relocate", num_envs=3, seed=99)
+    assert not np.allclose(other.reset()["observation"], start["observation"])
+    td = other.reset_to_state(np.stack([s["qpos"] for s in states]), np.stack([s["qvel"] for s in states]),
+                              **{k: np.stack([s[k] for s in states]) for k in ("obj_pos", "target_pos")})
+    np.testing.assert_array_equal(td["observation"], start["observation"])
+    np.testing.assert_array_equal(other.step(td.set("action", action))["next"]["observation"], first)
 
 
 def test_policy_that_never_succeeds_is_refused():

@@ -25,13 +25,19 @@ import torch
 from ..envs import TASKS, check_task, make_env
 from ..policies import load_task_policy
 
-__all__ = ["NOISE_UNITS", "GenerateResult", "GenerationFailed", "generate", "initial_states"]
+__all__ = ["NOISE_UNITS", "GenerateResult", "GenerationFailed", "generate", "noise_generator"]
 
 NOISE_UNITS = ("actuator", "action")  # generate()'s noise_units values
 
 
 class GenerationFailed(RuntimeError):
     """The policy did not succeed often enough within max_attempts episodes."""
+
+
+def noise_generator(seed: int, num_envs: int) -> np.random.Generator:
+    """The action noise's generator: the seed's child after the env's per-simulation ones (children 0 to
+    num_envs - 1), so that the noise is drawn apart from every reset."""
+    return np.random.default_rng(np.random.SeedSequence(seed).spawn(num_envs + 1)[-1])
 
 
 @dataclass(frozen=True)
@@ -42,15 +48,6 @@ class GenerateResult:
     @property
     def returns(self) -> np.ndarray:
         return np.array([d["rewards"].sum() for d in self.demos])
-
-
-def initial_states(env) -> list[dict]:
-    """Each simulation's current state as an init_state_dict: qpos, qvel and the task's state keys."""
-    qpos, qvel = np.array(env._sim.qpos, np.float64), np.array(env._sim.qvel, np.float64)
-    fields = {}
-    for key, (field, name) in env.task.state_fields.items():
-        fields[key] = np.array(env._fields[field][:, env.task.element(field, name)], np.float64)
-    return [{"qpos": qpos[i], "qvel": qvel[i], **{k: v[i] for k, v in fields.items()}} for i in range(env.num_envs)]
 
 
 def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed: int = 0,
@@ -89,9 +86,9 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
     max_attempts = int(max_attempts or 20 * episodes)
     env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed, threads=threads, mass_scale=mass_scale,
                    size_scale=size_scale)
-    noise_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])  # apart from the env's generators
+    noise_rng = noise_generator(seed, num_envs)
     horizon, n = env.horizon, num_envs
-    per_unit = 1.0 / env._act_rng if noise_units == "actuator" else np.ones(task_cls.act_dim)  # -> normalized
+    per_unit = 1.0 / env.actuator_half_range if noise_units == "actuator" else np.ones(task_cls.act_dim)  # -> normalized
     demos: list[dict] = []
     attempted = 0
     while len(demos) < episodes:
@@ -101,7 +98,7 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
                 f"({noise_units} units) "
                 f"(needed {episodes}); raise max_attempts or lower the noise, or check the policy is a {task} expert")
         td = env.reset()
-        starts = initial_states(env)
+        starts = env.recorded_states()
         obs = np.zeros((horizon + 1, n, task_cls.obs_dim))
         act = np.zeros((horizon, n, task_cls.act_dim))
         rew = np.zeros((horizon, n))
@@ -124,7 +121,6 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
             ended[(ended < 0) & td["done"][:, 0].numpy()] = t
             if (ended >= 0).all():
                 break
-        ended[ended < 0] = horizon - 1  # cannot happen: the horizon truncates
         for i in range(n):
             if attempted >= max_attempts or len(demos) >= episodes:
                 break

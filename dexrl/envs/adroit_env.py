@@ -111,6 +111,12 @@ class AdroitEnv(EnvBase):
     def horizon(self) -> int:
         return self.task.horizon
 
+    @property
+    def actuator_half_range(self) -> np.ndarray:
+        """(act_dim,) each actuator's half control range, in its own units: a normalized action of 1 moves it this far
+        from the middle of its range."""
+        return self._act_rng.copy()
+
     def _make_specs(self) -> None:
         n, shape = self.num_envs, (self.num_envs, 1)
         flag = lambda: Categorical(2, shape=shape, dtype=torch.bool)  # noqa: E731
@@ -211,6 +217,15 @@ class AdroitEnv(EnvBase):
         self.goal_steps[:] = 0
         self.step_count[:] = 0
         return self._output(np.zeros(n, bool), np.zeros(n, bool), stepped=False)
+
+    def recorded_states(self) -> list[dict]:
+        """Each simulation's current state as reset_to_state takes it (the released demos' init_state_dict):
+        qpos, qvel and the task's recorded-state keys."""
+        qpos, qvel = np.array(self._sim.qpos, np.float64), np.array(self._sim.qvel, np.float64)
+        fields = {key: np.array(self._fields[field][:, self.task.element(field, name)], np.float64)
+                  for key, (field, name) in self.task.state_fields.items()}
+        return [{"qpos": qpos[i], "qvel": qvel[i], **{k: v[i] for k, v in fields.items()}}
+                for i in range(self.num_envs)]
 
     def _state_value(self, key: str, value, shape: tuple) -> np.ndarray:
         """A recorded state's value as (num_envs, *shape), refused by name if malformed."""
