@@ -21,6 +21,12 @@ class TaskConfig:
     mass_scale: Any = 1.0  # a number, or [low, high] drawn at every reset (ensemble training)
     size_scale: Any = 1.0
 
+    def check(self) -> None:
+        """Refuse an unknown task or a bad scale, naming the key (task.mass_scale, ...)."""
+        from .envs import check_scales  # here, not at the top: the report reads configs without MuJoCo and torch
+
+        check_scales(self.name, self.mass_scale, self.size_scale, names=("task.mass_scale", "task.size_scale"))
+
 
 @dataclass
 class GridConfig:
@@ -263,7 +269,8 @@ def thread_checks(cfg) -> list[tuple]:
 
 
 def seed_check(seed: int) -> tuple:
-    """The refuse_bad_values check of a seed: numpy, torch and the env's streams all take it (and seed + 1e6)."""
+    """The refuse_bad_values check of a seed: numpy, torch and the env's streams all take it (the evaluation env seed
+    + 1_000_003)."""
     return (0 <= seed < 2**32, "seed", "an integer in [0, 2**32)", seed)
 
 

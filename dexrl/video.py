@@ -16,6 +16,7 @@ import torch
 from PIL import Image, ImageDraw, ImageFont
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
+from .config import refuse_bad_values
 from .envs import AdroitEnv
 
 SUCCESS_GREEN = (60, 220, 60)
@@ -48,6 +49,13 @@ def caption(frame: np.ndarray, step: int, horizon: int, success: bool) -> np.nda
     return np.asarray(image)
 
 
+def frame_checks(width: int, height: int, fps: int, prefix: str = "video ") -> list[tuple]:
+    """refuse_bad_values' checks of a video's frame size and rate, the keys named prefix + width, height, fps."""
+    return [*((v >= 16 and v % 16 == 0, f"{prefix}{k}", "a positive multiple of 16 (H.264 blocks)", v)
+              for k, v in (("width", width), ("height", height))),
+            (fps >= 1, f"{prefix}fps", ">= 1", fps)]
+
+
 def record_episodes(env: AdroitEnv, actor, out_dir: Path, width: int = 640, height: int = 480,
                     camera: str = "vil_camera", fps: int = 100, shadows: bool = True,
                     stochastic: bool = False) -> list[dict]:
@@ -56,11 +64,7 @@ def record_episodes(env: AdroitEnv, actor, out_dir: Path, width: int = 640, heig
     Returns one dict per video: path, success (the episode's success flag at its
     end) and length (steps).
     """
-    for name, value in (("width", width), ("height", height)):
-        if value < 16 or value % 16:
-            raise ValueError(f"video {name} must be a positive multiple of 16 (H.264 blocks), got {value}")
-    if fps < 1:
-        raise ValueError(f"video fps must be >= 1, got {fps}")
+    refuse_bad_values(frame_checks(width, height, fps))
     td = env.reset()
     n, horizon = env.num_envs, env.horizon
     models = [env.sim_model_data(i)[0] for i in range(n)]  # after the reset: each simulation's object

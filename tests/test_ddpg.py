@@ -22,7 +22,7 @@ from dexrl.baselines.ddpg import exploration
 from dexrl.baselines.replay import TorchPrioritizedSampler
 from dexrl.baselines.segment_tree import MinTree, SumTree
 from dexrl.cli._hydra import CONF_DIR, register_configs
-from dexrl.cli.eval import run_eval
+from dexrl.policy_eval import run_eval
 from dexrl.config import DDPGConfig, EvalConfig, TaskConfig
 from dexrl.demos import load_demos, save_demos
 from dexrl.envs import make_env

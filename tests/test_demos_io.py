@@ -16,7 +16,7 @@ import pytest
 import torch
 from shared_data import DOOR_DEMOS, expert, needs_shared
 
-from dexrl.cli.demos import run_generate
+from dexrl.demos.generate import generate_file
 from dexrl.config import GenerateConfig, TaskConfig
 from dexrl.demos import (
     DatasetNotFoundError,
@@ -24,8 +24,7 @@ from dexrl.demos import (
     demo_file_attrs,
     find_minari_dataset,
     load_demos,
-    load_dexrl_demos,
-    load_minari_demos,
+    read_hdf5_episodes,
     save_demos,
 )
 from dexrl.demos.generate import GenerationFailed, generate, noise_generator
@@ -67,7 +66,7 @@ def test_save_load_round_trip_is_exact(tmp_path):
     rng = np.random.default_rng(0)
     demos = [fake_demo(rng, t) for t in (5, 1, 12)]
     path = save_demos(tmp_path / "sub" / "door.hdf5", demos, "door", metadata={"noise": 0.1, "note": [1, 2]})
-    back = load_dexrl_demos(path)
+    back = read_hdf5_episodes(path)
     assert len(back) == 3
     for a, b in zip(demos, back):
         assert_same(a, b)
@@ -87,7 +86,7 @@ def test_save_load_round_trip_is_exact(tmp_path):
 def test_demo_without_final_observation_or_flags(tmp_path):
     rng = np.random.default_rng(1)
     demo = fake_demo(rng, 4, final=False, flags=False)
-    (back,) = load_dexrl_demos(save_demos(tmp_path / "d.h5", [demo], "door"))
+    (back,) = read_hdf5_episodes(save_demos(tmp_path / "d.h5", [demo], "door"))
     assert "final_observation" not in back  # the repeated last row is not passed off as a real observation
     assert np.array_equal(back["observations"], demo["observations"])
     assert not back["terminations"].any() and back["truncations"].tolist() == [False, False, False, True]
@@ -266,7 +265,7 @@ def test_minari_reader(tmp_path, monkeypatch):
     monkeypatch.setenv("DEXRL_DATA_DIR", str(tmp_path / "data"))
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "elsewhere"))
     assert find_minari_dataset("D4RL/door/human-v2") == file
-    for demos in (load_demos("D4RL/door/human-v2", "door"), load_minari_demos("D4RL/door/human-v2"),
+    for demos in (load_demos("D4RL/door/human-v2", "door"), read_hdf5_episodes(file),
                   load_demos(file, "door"), load_demos(tmp_path / "data" / "D4RL/door/human-v2", "door")):
         assert len(demos) == 2
         for d, e in zip(demos, eps):
@@ -478,11 +477,11 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
     # an explicit out= (in process: no second start-up), and a clear error for a policy of the wrong task
     out = tmp_path / "mine" / "h.hdf5"
     config = GenerateConfig(task=TaskConfig("hammer"), policy=str(expert("hammer")), episodes=1, seed=2, out=str(out))
-    assert run_generate(config, tmp_path / "unused")[0] == out and len(load_demos(out, "hammer")) == 1
+    assert generate_file(config, tmp_path / "unused")[0] == out and len(load_demos(out, "hammer")) == 1
     # at a fixed scaling of the object, recorded in the file; a replay at that scaling matches, at another not
     heavy = GenerateConfig(task=TaskConfig("hammer", mass_scale=2), policy=str(expert("hammer")), episodes=1,
                            seed=2, out=str(tmp_path / "heavy.hdf5"))
-    path, _ = run_generate(heavy, tmp_path / "unused")
+    path, _ = generate_file(heavy, tmp_path / "unused")
     assert (demo_file_attrs(path)["mass_scale"], demo_file_attrs(path)["size_scale"]) == (2.0, 1.0)
     assert demo_file_attrs(out)["mass_scale"] == 1.0
     heavy_demos = load_demos(path, "hammer")
@@ -492,14 +491,14 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
                                                                           r"2\.0\]\): demos are made at one fixed"),
                            (TaskConfig("door", size_scale=2.0), "task.size_scale must be 1 for door, got 2.0")):
         with pytest.raises(ValueError, match=expected):
-            run_generate(GenerateConfig(task=task, policy="/nowhere.pt", out=str(tmp_path / "y.hdf5")), tmp_path)
+            generate_file(GenerateConfig(task=task, policy="/nowhere.pt", out=str(tmp_path / "y.hdf5")), tmp_path)
     for key, value, expected in (("threads", -1, ">= 0 (0: all cores)"), ("torch_threads", 0, ">= 1"),
                                  ("max_attempts", -1, ">= 0 (0: 20 x episodes)")):
         bad = GenerateConfig(task=TaskConfig("hammer"), policy="/nowhere.pt", **{key: value})
         with pytest.raises(ValueError, match=re.escape(f"{key} must be {expected}, got {value}")):
-            run_generate(bad, tmp_path / "unused")  # refused before the policy file is looked for
+            generate_file(bad, tmp_path / "unused")  # refused before the policy file is looked for
     with pytest.raises(ValueError, match="policy .* takes observations of size 46, the task gives 39"):
-        run_generate(GenerateConfig(task=TaskConfig("door"), policy=str(expert("hammer")), out=str(tmp_path / "x.hdf5")),
+        generate_file(GenerateConfig(task=TaskConfig("door"), policy=str(expert("hammer")), out=str(tmp_path / "x.hdf5")),
                      tmp_path)
     assert not (tmp_path / "x.hdf5").exists() and not (tmp_path / "unused").exists()
     # an out= that could not be written is refused before any rollout (the policy is not even looked for)
@@ -509,7 +508,7 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
                           (tmp_path / "a_file" / "d.hdf5", r"cannot write into .*a_file$")):
         bad = GenerateConfig(task=TaskConfig("hammer"), policy="/nowhere.pt", out=str(out))
         with pytest.raises(ValueError, match=rf"^out={re.escape(str(out))}.*{expected}"):
-            run_generate(bad, tmp_path / "unused")
+            generate_file(bad, tmp_path / "unused")
 
 
 def test_replay_cli_names_a_missing_dataset(tmp_path):

@@ -19,12 +19,13 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from shared_data import DOOR_DEMOS, needs_shared
 
-from dexrl.cli._hydra import CONF_DIR, register_configs, typed_config
+from dexrl._atomic import write_atomically, write_text_atomically
 from dexrl.algorithms import AGENTS
+from dexrl.cli._hydra import CONF_DIR, register_configs, typed_config
 from dexrl.collectors.episodes import EpisodeStats
 from dexrl.config import ALGO_CONFIGS, recorded_demos_name
 from dexrl.experiment import Experiment, ExperimentConfig
-from dexrl.experiment.checkpoint import load_checkpoint, write_atomically, write_text_atomically
+from dexrl.experiment.checkpoint import load_checkpoint
 from dexrl.experiment.experiment import RunRefused, claim_run_folder, first_iteration_reaching, validate
 
 REPO = Path(__file__).resolve().parents[1]

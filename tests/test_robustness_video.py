@@ -16,7 +16,7 @@ from PIL import Image
 from shared_data import expert, needs_shared
 
 from dexrl.cli._hydra import CONF_DIR, register_configs
-from dexrl.cli.eval import load_actor, run_eval, run_grid
+from dexrl.policy_eval import load_actor, run_eval, run_grid
 from dexrl.config import EvalConfig, GridConfig, TaskConfig
 from dexrl.envs import make_env
 from dexrl.experiment import Experiment

@@ -190,11 +190,10 @@ class PolicyGradientAgent:
         return policy_record(self.policy)
 
     def state_dict(self) -> dict:
-        return {"policy": self.policy.state_dict(), "value": self.value.state_dict(),
-                "value_fitter": self.value_fitter.state_dict(), "iteration": self.iteration}
+        return {"policy": self.policy.state_dict(), "value_fitter": self.value_fitter.state_dict(),  # and its net
+                "iteration": self.iteration}
 
     def load_state_dict(self, state: dict) -> None:
         self.policy.load_state_dict(state["policy"])
-        self.value.load_state_dict(state["value"])
-        self.value_fitter.load_state_dict(state["value_fitter"])
+        self.value_fitter.load_state_dict(state["value_fitter"])  # the value net too (older checkpoints: twice)
         self.iteration = state["iteration"]

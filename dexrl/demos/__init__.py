@@ -6,8 +6,8 @@ import numpy as np
 
 from ..envs import TASKS, check_task
 from .hand_dapg import load_hand_dapg_demos
-from .minari import DatasetNotFoundError, find_minari_dataset, is_dataset_id, load_minari_demos
-from .store import demo_file_attrs, load_dexrl_demos, read_hdf5_episodes, save_demos
+from .minari import DatasetNotFoundError, find_minari_dataset, is_dataset_id
+from .store import demo_file_attrs, read_hdf5_episodes, save_demos
 
 
 def expert_demos_file(task: str) -> str:
@@ -127,9 +127,7 @@ __all__ = [
     "find_minari_dataset",
     "is_dataset_id",
     "load_demos",
-    "load_dexrl_demos",
     "load_hand_dapg_demos",
-    "load_minari_demos",
     "read_hdf5_episodes",
     "save_demos",
 ]

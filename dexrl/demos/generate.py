@@ -16,16 +16,19 @@ successful episodes are kept.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from ..config import GenerateConfig, fixed_scale, refuse_bad_values, seed_check, thread_checks
 from ..envs import TASKS, check_task, make_env
 from ..policies import load_task_policy
+from . import HDF5_SUFFIXES, expert_demos_file, save_demos
 
-__all__ = ["NOISE_UNITS", "GenerateResult", "GenerationFailed", "generate", "noise_generator"]
+__all__ = ["NOISE_UNITS", "GenerateResult", "GenerationFailed", "generate", "generate_file", "noise_generator"]
 
 NOISE_UNITS = ("actuator", "action")  # generate()'s noise_units values
 
@@ -137,3 +140,38 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
             })
     return GenerateResult(demos, attempted)
 
+
+def check_output_file(out: Path) -> None:
+    """Refuse, before any rollout, an output path that could not be written as an HDF5 demo file."""
+    if out.is_dir():
+        raise ValueError(f"out={out} is a folder; expected a file name such as {out / 'demos.hdf5'}")
+    if out.suffix.lower() not in HDF5_SUFFIXES:
+        raise ValueError(f"out={out}: expected an HDF5 file name ending in {' or '.join(HDF5_SUFFIXES)}")
+    folder = next(p for p in (out.absolute().parent, *out.absolute().parents) if p.exists())
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"out={out}: cannot write into {folder}")
+
+
+def generate_file(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateResult]:
+    """dexrl-demos generate: the config checked, the demos generated and written (to config.out, or
+    run_dir/<task>-expert-v0.hdf5) with what made them in the file's metadata."""
+    refuse_bad_values([*thread_checks(config), seed_check(config.seed),
+                       (config.max_attempts >= 0, "max_attempts", ">= 0 (0: 20 x episodes)", config.max_attempts)])
+    task = config.task
+    task.check()
+    why = "demos are made at one fixed scaling, which a replay sets again (the files record no per-episode scale)"
+    scales = {"mass_scale": fixed_scale("task.mass_scale", task.mass_scale, why),
+              "size_scale": fixed_scale("task.size_scale", task.size_scale, why)}
+    out = Path(config.out) if config.out else run_dir / expert_demos_file(task.name)
+    check_output_file(out)
+    torch.set_num_threads(config.torch_threads)
+    try:
+        result = generate(task.name, config.policy, config.episodes, config.noise, config.seed,
+                          max_attempts=config.max_attempts or None, noise_units=config.noise_units,
+                          threads=config.threads, **scales)
+    except GenerationFailed as e:  # a user error: the wrong policy, or too much noise
+        raise ValueError(str(e)) from None
+    metadata = {"source": "dexrl-demos generate", "policy": str(config.policy), "noise": config.noise,
+                "noise_units": config.noise_units, "seed": config.seed, "episodes_attempted": result.attempted,
+                **scales}
+    return save_demos(out, result.demos, config.task.name, metadata), result

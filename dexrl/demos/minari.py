@@ -18,9 +18,8 @@ import re
 from pathlib import Path
 
 from .._errors import one_line
-from .store import read_hdf5_episodes
 
-__all__ = ["DatasetNotFoundError", "dataset_roots", "find_minari_dataset", "is_dataset_id", "load_minari_demos"]
+__all__ = ["DatasetNotFoundError", "dataset_roots", "find_minari_dataset", "is_dataset_id"]
 
 MAIN_FILE = Path("data") / "main_data.hdf5"
 _DATASET_ID = re.compile(r"^[A-Za-z0-9_.-]+(/[A-Za-z0-9_.-]+)*-v\d+$")
@@ -80,13 +79,3 @@ def find_minari_dataset(dataset_id: str) -> Path:
         raise DatasetNotFoundError(f"Minari dataset {dataset_id}: minari reported a download, but no "
                                    f"{MAIN_FILE.as_posix()} is in {searched} (a non-HDF5 dataset?); {how}")
     return found
-
-
-def load_minari_demos(dataset_id: str) -> list[dict]:
-    """The dataset's episodes as demo dicts (observations without the final one).
-
-    ``init_state_dict`` is each episode's first infos row (qpos, qvel, task
-    state keys), or None when the dataset records no state: such demos
-    cannot be replayed.
-    """
-    return read_hdf5_episodes(find_minari_dataset(dataset_id), what=f"Minari dataset {dataset_id} file")

@@ -35,10 +35,11 @@ from typing import Any
 import h5py
 import numpy as np
 
+from .._atomic import write_atomically
 from .._errors import one_line
 from ..envs import TASKS, check_task
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "demo_file_attrs", "load_dexrl_demos", "read_hdf5_episodes", "save_demos"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "demo_file_attrs", "read_hdf5_episodes", "save_demos"]
 
 FORMAT = "dexrl-demos"
 FORMAT_VERSION = 1
@@ -55,9 +56,9 @@ def save_demos(path, demos: list[dict], task: str, metadata: dict | None = None)
         raise ValueError(f"no demos to write to {path}")
     episodes = [_episode_arrays(d, i, task_cls) for i, d in enumerate(demos)]
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with h5py.File(tmp, "w", track_order=True) as f:
+
+    def write(file) -> None:
+        with h5py.File(file, "w", track_order=True) as f:
             for key, value in (metadata or {}).items():
                 f.attrs[key] = _attr(value)
             f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION, task=task, obs_dim=task_cls.obs_dim,
@@ -71,10 +72,8 @@ def save_demos(path, demos: list[dict], task: str, metadata: dict | None = None)
                     infos.create_dataset(key, data=value[None])
                 for key, value in e.items():
                     g.create_dataset(key, data=value)
-        tmp.replace(path)  # a crash mid-write leaves no half file under the real name
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+
+    return write_atomically(path, write, mode="w+b")  # HDF5 reads back what it writes
 
 
 def _episode_arrays(demo: dict, i: int, task_cls) -> dict[str, Any]:
@@ -116,11 +115,6 @@ def _attr(value):
 
 
 # -- reading --------------------------------------------------------------------
-def load_dexrl_demos(path) -> list[dict]:
-    """The demos of a dexrl demo file (or any Minari-layout HDF5 file)."""
-    return read_hdf5_episodes(path)
-
-
 def demo_file_attrs(path) -> dict:
     """The file-level attributes (format, task, sizes, metadata) of an HDF5 demo file."""
     path = Path(path)

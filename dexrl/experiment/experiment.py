@@ -38,13 +38,14 @@ from ..algorithms import algorithm_checks, build_agent
 from ..collectors import EpisodeSampler, EpisodeStats, episode_stats
 from ..demos import HDF5_SUFFIXES, check_replayable, expert_demos_file, load_demos
 from ..demos.minari import is_dataset_id
-from ..envs import REWARDS, TASKS, check_scales, check_task, make_env
+from ..envs import REWARDS, TASKS, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, one_of, refuse_bad_values, saved_demos_name,
                       seed_check, thread_checks)
 from ..evaluation import eval_num_envs, evaluate
 from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, SUMMARY_FILE, RunRefused,
                           checkpoint_iteration, latest_checkpoint)
-from .checkpoint import load_checkpoint, save_checkpoint, write_atomically, write_text_atomically
+from .._atomic import write_atomically, write_text_atomically
+from .checkpoint import load_checkpoint, save_checkpoint
 from .run_log import RunLog
 from .stop import StopOnSignal
 
@@ -75,8 +76,7 @@ def planned_iterations(cfg: ExperimentConfig) -> int:
 
 def validate(cfg: ExperimentConfig) -> None:
     """Refuse bad values before any work starts, naming the key and what was expected."""
-    check_task(cfg.task.name)
-    check_scales(cfg.task.name, cfg.task.mass_scale, cfg.task.size_scale, names=("task.mass_scale", "task.size_scale"))
+    cfg.task.check()
     checks = [
         one_of("reward.type", cfg.reward.type, REWARDS),
         seed_check(cfg.seed),

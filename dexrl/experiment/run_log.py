@@ -13,7 +13,7 @@ from typing import Optional
 from torchrl.record.loggers.csv import CSVLogger
 
 from ..run_folder import scalar_line
-from .checkpoint import write_atomically
+from .._atomic import write_atomically
 
 
 class RunLog:
