@@ -30,6 +30,9 @@ def test_eval_door_expert_succeeds_and_writes_episodes(tmp_path):
     data = json.loads(results.read_text())
     assert len(data["per_episode"]) == 100
     assert data["success_rate"] == pytest.approx(float(last.split("=")[1]), abs=1e-4)
+    returns = [e["return"] for e in data["per_episode"]]
+    assert p.stdout.strip().splitlines()[-2] == f"mean_return={data['mean_return']:.2f}"
+    assert data["mean_return"] == pytest.approx(sum(returns) / 100)
     assert all(e["success"] == (e["goal_steps"] > 25) for e in data["per_episode"])
     sparse = run("dexrl.cli.eval", "task=door", f"policy={expert('door')}", "episodes=4", "reward=sparse",
                  f"hydra.run.dir={tmp_path / 'sparse'}", cwd=tmp_path)

@@ -282,6 +282,14 @@ def test_minari_reader(tmp_path, monkeypatch):
         load_demos("D4RL/door/human-v2", "hammer")
 
 
+def test_a_folder_or_a_name_that_is_no_dataset_is_refused(tmp_path):
+    with pytest.raises(ValueError, match=re.escape(f"demo source {tmp_path} is a folder without data/main_data.hdf5 "
+                                                   "(not a Minari dataset)")):
+        load_demos(tmp_path, "door")
+    with pytest.raises(ValueError, match="'door' is not a Minari dataset id"):
+        find_minari_dataset("door")
+
+
 def test_minari_dataset_without_state_cannot_be_replayed(tmp_path, monkeypatch):
     rng = np.random.default_rng(4)
     make_minari(tmp_path, "D4RL/door/expert-v2", [minari_episode(rng, 3)], per_step_state=False)
@@ -493,7 +501,8 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
         with pytest.raises(ValueError, match=expected):
             generate_file(GenerateConfig(task=task, policy="/nowhere.pt", out=str(tmp_path / "y.hdf5")), tmp_path)
     for key, value, expected in (("threads", -1, ">= 0 (0: all cores)"), ("torch_threads", 0, ">= 1"),
-                                 ("max_attempts", -1, ">= 0 (0: 20 x episodes)")):
+                                 ("max_attempts", -1, ">= 0 (0: 20 x episodes)"), ("episodes", 0, "an integer >= 1"),
+                                 ("noise", -0.1, "a finite number >= 0"), ("noise", float("nan"), "a finite number >= 0")):
         bad = GenerateConfig(task=TaskConfig("hammer"), policy="/nowhere.pt", **{key: value})
         with pytest.raises(ValueError, match=re.escape(f"{key} must be {expected}, got {value}")):
             generate_file(bad, tmp_path / "unused")  # refused before the policy file is looked for

@@ -143,11 +143,11 @@ def test_an_episode_without_termination_lasts_the_papers_horizon(task, horizon):
     env = make_env(task, num_envs=2, seed=0, threads=1)
     out = drive(env, torch.zeros(horizon + 3, *env.action_spec.shape))
     done, truncated, terminated = (out[key][..., 0] for key in ("done", "truncated", "terminated"))
+    assert not terminated[:, :horizon].any()  # zero actions drop no pen
     for i in range(2):
-        if not terminated[i, :horizon].any():  # a dropped pen ends earlier
-            assert torch.nonzero(done[i]).flatten().tolist()[0] == horizon - 1
-            assert truncated[i, horizon - 1] and not done[i, : horizon - 1].any()
-            assert out["step_count"][i, horizon - 1, 0] == horizon
+        assert torch.nonzero(done[i]).flatten().tolist()[0] == horizon - 1
+        assert truncated[i, horizon - 1] and not done[i, : horizon - 1].any()
+        assert out["step_count"][i, horizon - 1, 0] == horizon
 
 
 def test_episodes_do_not_depend_on_threads():

@@ -27,6 +27,8 @@ from dexrl.config import ALGO_CONFIGS, recorded_demos_name
 from dexrl.experiment import Experiment, ExperimentConfig
 from dexrl.experiment.checkpoint import load_checkpoint
 from dexrl.experiment.experiment import RunRefused, claim_run_folder, first_iteration_reaching, validate
+from dexrl.policies import load_policy
+from dexrl.run_folder import latest_checkpoint
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["trajectories_per_iter=4", "num_envs=4", "eval.episodes=2", "eval.every=1", "wandb=false",
@@ -53,6 +55,23 @@ def test_every_config_composes_into_typed_objects(task, algo, reward):
 def test_the_reports_algorithm_families_are_the_agents():
     """config.ALGO_CONFIGS (what the report reads saved configs as) lists the families AGENTS trains."""
     assert set(ALGO_CONFIGS) == set(AGENTS)
+
+
+@pytest.mark.parametrize("algo", ["dapg", "ddpgfd"])
+def test_an_algorithm_that_learns_from_demos_is_refused_without_them(tmp_path, algo):
+    with pytest.raises(ValueError, match=re.escape(f"algo {algo} needs demonstrations: set demos (e.g. demos=human) "
+                                                   "or demos.path")):
+        Experiment(composed(f"algo={algo}", "demos=none", *TINY[:-2]), tmp_path / "run")  # before any file
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_demos_groups_default_paths(monkeypatch):
+    monkeypatch.delenv("DEXRL_DATA_DIR", raising=False)
+    assert composed().demos.path == "../shared/demos/hand_dapg/door-v0_demos.pickle"
+    assert composed("task=pen", "demos=expert").demos.path == "data/pen-expert-v0.hdf5"
+    assert composed("demos=minari").demos.path == "D4RL/door/human-v2"
+    monkeypatch.setenv("DEXRL_DATA_DIR", "/d")
+    assert composed("task=pen", "demos=expert").demos.path == "/d/pen-expert-v0.hdf5"
 
 
 def test_defaults():
@@ -133,6 +152,13 @@ def test_keys_added_with_plus_that_no_setting_reads_are_refused(config_name, ove
     ("algo=npg algo.rl=false", "algo.rl/bc_epochs must be rl=true or bc_epochs > 0 (else nothing is trained), "
                                "got (False, 0)"),
     ("algo=ddpg algo.rl=false", "algo.rl/pretrain_steps must be rl=true or pretrain_steps > 0"),
+    ("checkpoint_every=0", "checkpoint_every must be >= 1, got 0"),
+    ("eval.episodes=0", "eval.episodes must be >= 1, got 0"),
+    ("eval.every=-1", "eval.every must be >= 0, got -1"),
+    ("trajectories_per_iter=0", "trajectories_per_iter must be >= 1, got 0"),
+    ("iterations=-1", "iterations must be >= 0, got -1"),
+    ("num_envs=-1", "num_envs must be >= 0 (0: trajectories_per_iter), got -1"),
+    ("reward.type=dense", "reward.type must be shaped or sparse, got 'dense'"),
 ])
 def test_bad_algorithm_and_thread_values_are_refused_by_name(override, message):
     with pytest.raises(ValueError, match=re.escape(message)):
@@ -202,8 +228,10 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
     from_scratch = ["algo.bc_epochs=0"] if algo == "npg" else []  # TINY's one BC epoch would make it BC + RL
     summary = Experiment(composed(f"algo={algo}", "iterations=2", *TINY, *from_scratch), run).run()
     assert (run / "metrics" / "scalars" / "bc").is_dir() == (algo != "npg")
-    for key in ("iterations_to_90", "iterations_to_90_eval"):
-        assert summary[key] is None or 0 <= summary[key] <= 2
+    for key, metric in (("iterations_to_90", "train"), ("iterations_to_90_eval", "eval")):  # BC: no RL iterations
+        file = run / "metrics/scalars" / metric / "success_rate.csv"
+        logged = [line.split(",") for line in file.read_text().split()] if file.is_file() else []
+        assert summary[key] == next((int(i) for i, v in logged if int(i) >= 1 and float(v) >= 0.9), None)
     last_eval = (run / "metrics" / "scalars" / "eval" / "success_rate.csv").read_text().split()[-1]
     assert summary["final_success_rate"] == pytest.approx(float(last_eval.split(",")[1]))
     assert summary["wall_time_s"] > 0
@@ -212,6 +240,8 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
     assert summary["versions"]["mujoco"] == mujoco.__version__ and summary["versions"]["torch"] == torch.__version__
     assert set(summary["versions"]) == {"mujoco", "torch", "torchrl", "tensordict", "numpy"}
     assert (run / "policy.pt").is_file() and list((run / "checkpoints").glob("iter_*.pt"))
+    final, latest = load_policy(run / "policy.pt"), load_policy(latest_checkpoint(run / "checkpoints"))
+    assert all(torch.equal(a, b) for a, b in zip(final.state_dict().values(), latest.state_dict().values()))
     rows = (run / "metrics" / "scalars" / "eval" / "success_rate.csv").read_text().splitlines()
     assert len(rows) == (3 if algo != "bc" else 1)  # iteration 0 (after BC) and every iteration
     if algo != "bc":
@@ -498,6 +528,9 @@ def test_ctrl_c_and_sigterm_say_which_checkpoint_is_kept_and_how_to_go_on(tmp_pa
         resumed = run_cli(*command[1:])
         assert resumed.returncode == 0, resumed.stderr
         assert json.loads((tmp_path / "summary.json").read_text())["iterations"] == 5
+        assert f"versions=mujoco=={mujoco.__version__},torch=={torch.__version__}," in resumed.stdout  # summary line
+        kept_files = sorted(p.name for p in (tmp_path / "checkpoints").glob("iter_*.pt"))
+        assert kept_files == [f"iter_{int(kept[1]):06d}.pt", "iter_000005.pt"]  # the newest two; iteration 0's gone
 
 
 @pytest.mark.parametrize("folder", ["/tmp/runs/seed0", "/home/me/dexrl (copy)/runs,1", "/x/it's=[1]#", "/a\\b"])

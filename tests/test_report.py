@@ -407,6 +407,9 @@ def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):
     assert p.returncode == 0, p.stderr
     assert p.stdout.splitlines()[0] == "10 runs (9 finished, 1 in progress, 0 interrupted), 4 skipped, 1 evaluations"
     assert p.stdout.splitlines()[-1] == str(tmp_path / "report.html")
+    skipped = [line for line in p.stderr.splitlines() if line.startswith("skipped ")]
+    assert len(skipped) == 4 and any(line.endswith("/seed0: failed: demo file /nowhere does not exist")
+                                     and "hammer-dapg-sparse" in line for line in skipped)
     missing = subprocess.run([sys.executable, "-m", "dexrl.cli.report", "/nowhere/runs"], cwd=REPO,
                              capture_output=True, text=True, timeout=300)
     assert missing.returncode == 2 and "dexrl-report: error: not a folder: /nowhere/runs" in missing.stderr
@@ -446,6 +449,30 @@ def test_the_report_never_imports_the_training_code(sweep, tmp_path, entry):
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip().splitlines()[-1] == "[]"
     assert (tmp_path / "report.html").is_file()
+
+
+def test_dexrl_eval_folders_show_their_result_and_name_their_damaged_files(tmp_path):
+    """A dexrl-eval folder's episodes.json is shown (without its per-episode list); a damaged episodes.json or
+    robustness.csv is a warning on that folder, and a folder with nothing readable is skipped with the reason."""
+    good, damaged, empty = (tmp_path / "eval" / name for name in ("good", "damaged", "empty"))
+    for folder in (good, damaged, empty):
+        folder.mkdir(parents=True)
+    result = {"task": "door", "reward": "shaped", "mass_scale": 1.0, "size_scale": 1.0, "policy": "door.pt",
+              "episodes": 100, "seed": 0, "success_rate": 0.87, "mean_return": 2345.6,
+              "per_episode": [{"episode": 0, "success": True, "return": 2345.6, "length": 200, "goal_steps": 80}]}
+    (good / "episodes.json").write_text(json.dumps(result))
+    (damaged / "episodes.json").write_text(json.dumps(result))
+    (damaged / "robustness.csv").write_text("mass_scale,size_scale\n1,1\n")
+    (empty / "episodes.json").write_text("[1, 2]")
+    report = write_report([tmp_path], tmp_path / "out")
+    shown = {e.path: e for e in report.evaluations}
+    assert shown[good].result == {k: v for k, v in result.items() if k != "per_episode"} and not shown[good].warnings
+    (warning,) = shown[damaged].warnings
+    assert warning.startswith(f"{damaged / 'robustness.csv'} is not a robustness grid with columns mass_scale, "
+                              "size_scale, success_rate")
+    assert [(s.path, s.reason) for s in report.skipped] == [(empty, "episodes.json is unreadable (not a JSON object)")]
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "<td>0.87</td>" in html and "<td>2345.6</td>" in html and "door.pt" in html
 
 
 def test_eleven_methods_get_eleven_colours():

@@ -2,6 +2,7 @@
 
 import csv
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -17,7 +18,7 @@ from shared_data import expert, needs_shared
 
 from dexrl.cli._hydra import CONF_DIR, register_configs
 from dexrl.policy_eval import load_actor, run_eval, run_grid
-from dexrl.config import EvalConfig, GridConfig, TaskConfig
+from dexrl.config import EvalConfig, GridConfig, RenderConfig, TaskConfig
 from dexrl.envs import make_env
 from dexrl.experiment import Experiment
 from dexrl.policies import GaussianMLP, make_actor, save_policy
@@ -144,6 +145,12 @@ def test_bad_grid_and_video_settings_are_refused(tmp_path):
     assert not list(tmp_path.glob("**/*.mp4")) and not list(tmp_path.glob("**/robustness.*"))
     with pytest.raises(ValueError, match=r"num_envs must be >= 0 \(0: min\(episodes, 100\)\), got -3"):
         run_eval(EvalConfig(task=TaskConfig("door"), policy=str(policy), num_envs=-3), tmp_path)
+    for render, expected in ((RenderConfig(episodes=0), "render.episodes must be >= 1, got 0"),
+                             (RenderConfig(fps=0), "render.fps must be >= 1, got 0"),
+                             (RenderConfig(width=100), "render.width must be a positive multiple of 16")):
+        with pytest.raises(ValueError, match=re.escape(expected)):
+            load_actor(EvalConfig(task=TaskConfig("door"), policy=str(policy), video=True, render=render))
+        load_actor(EvalConfig(task=TaskConfig("door"), policy=str(policy), render=render))  # only read with video
 
 
 def test_rendering_without_a_headless_backend_says_what_to_set(tmp_path):

@@ -112,9 +112,11 @@ def test_an_iteration_that_outlasts_the_grace_is_stopped_at_once():
 
 def test_ignored_signals_stay_ignored_and_other_threads_change_nothing():
     signal.signal(signal.SIGUSR1, signal.SIG_IGN)
+    before = signal.getsignal(signal.SIGTERM)
     with StopOnSignal():
         assert signal.getsignal(signal.SIGUSR1) is signal.SIG_IGN
-        assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+        assert signal.getsignal(signal.SIGTERM) is not before
+    assert signal.getsignal(signal.SIGTERM) is before
     seen = []
     thread = threading.Thread(target=lambda: seen.append(StopOnSignal().__enter__()._previous))
     thread.start()

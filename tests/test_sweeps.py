@@ -53,6 +53,13 @@ def test_launcher_configs_compose(launcher, target, threads):
         assert cfg.hydra.launcher.timeout_min == 720 and cfg.hydra.launcher.max_num_timeout == 3
 
 
+def test_the_parallel_launcher_gives_each_job_its_share_of_the_cores(monkeypatch):
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: set(range(8)))
+    shares = {n: composed("hydra/launcher=parallel", f"hydra.launcher.n_jobs={n}", hydra=True).hydra.job.env_set
+              for n in (2, 3, -1)}
+    assert {n: env.DEXRL_THREADS for n, env in shares.items()} == {2: "4", 3: "2", -1: "1"}
+
+
 def test_threads_come_from_the_launchers_variable(monkeypatch):
     monkeypatch.delenv("DEXRL_THREADS", raising=False)  # as outside a sweep job
     assert OmegaConf.to_object(composed()).threads == 0

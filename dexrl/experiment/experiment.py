@@ -91,6 +91,8 @@ def validate(cfg: ExperimentConfig) -> None:
     ]
     checks += algorithm_checks(cfg.algo)  # each algorithm family checks its own values
     refuse_bad_values(checks)
+    if cfg.algo.reads_demos() and (cfg.demos.source == "none" or not cfg.demos.path):
+        raise ValueError(f"algo {cfg.algo.name} needs demonstrations: set demos (e.g. demos=human) or demos.path")
 
 
 def _changed_keys(saved: dict, now: dict, prefix: str = "") -> list[str]:
@@ -259,8 +261,6 @@ class Experiment:
         cfg = self.cfg
         if not cfg.algo.reads_demos():
             return None
-        if cfg.demos.source == "none" or not cfg.demos.path:
-            raise ValueError(f"algo {cfg.algo.name} needs demonstrations: set demos (e.g. demos=human) or demos.path")
         try:
             demos = load_demos(cfg.demos.path, cfg.task.name)
         except FileNotFoundError as e:
