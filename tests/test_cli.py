@@ -97,6 +97,8 @@ def test_eval_refuses_bad_policies_clearly(tmp_path):
 def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):
     p = run("dexrl.cli.demos", "replya", cwd=tmp_path)
     assert p.returncode == 2 and "expected a command (replay, generate), got 'replya'" in p.stderr
+    bare = run("dexrl.cli.demos", cwd=tmp_path)
+    assert bare.returncode == 2 and "expected a command (replay, generate), got nothing" in bare.stderr
     usage = run("dexrl.cli.demos", "--help", cwd=tmp_path)
     assert usage.returncode == 0 and usage.stdout.startswith("dexrl-demos COMMAND key=value...")
     bad = tmp_path / "bad.pickle"

@@ -282,6 +282,14 @@ def test_minari_reader(tmp_path, monkeypatch):
         load_demos("D4RL/door/human-v2", "hammer")
 
 
+def test_demos_of_another_tasks_sizes_are_not_written(tmp_path):
+    hammer_sized = {"observations": np.zeros((3, 46)), "actions": np.zeros((3, 26)), "rewards": np.zeros(3)}
+    with pytest.raises(ValueError, match=re.escape("demo 0: expected observations (T, 39), actions (T, 28) and "
+                                                   "rewards (T,) with T >= 1; got (3, 46), (3, 26), (3,)")):
+        save_demos(tmp_path / "d.hdf5", [hammer_sized], "door")
+    assert not list(tmp_path.iterdir())
+
+
 def test_a_folder_or_a_name_that_is_no_dataset_is_refused(tmp_path):
     with pytest.raises(ValueError, match=re.escape(f"demo source {tmp_path} is a folder without data/main_data.hdf5 "
                                                    "(not a Minari dataset)")):

@@ -533,6 +533,13 @@ def test_ctrl_c_and_sigterm_say_which_checkpoint_is_kept_and_how_to_go_on(tmp_pa
         assert kept_files == [f"iter_{int(kept[1]):06d}.pt", "iter_000005.pt"]  # the newest two; iteration 0's gone
 
 
+def test_a_run_stopped_before_its_first_checkpoint_says_so(tmp_path, capsys):
+    from dexrl.cli.train import _stopped
+
+    assert _stopped(tmp_path, "interrupted", 130) == 130
+    assert capsys.readouterr().err == "dexrl: interrupted; it had no checkpoint yet\n"
+
+
 @pytest.mark.parametrize("folder", ["/tmp/runs/seed0", "/home/me/dexrl (copy)/runs,1", "/x/it's=[1]#", "/a\\b"])
 def test_the_printed_resume_command_names_any_run_folder_as_hydra_reads_it_back(folder):
     from hydra.core.override_parser.overrides_parser import OverridesParser

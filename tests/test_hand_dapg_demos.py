@@ -130,9 +130,15 @@ def test_wrong_structure(tmp_path, obj, match):
 
 
 def test_roundtrip_of_valid_structure(tmp_path):
-    traj = {"observations": np.ones((4, 3)), "actions": np.zeros((4, 2)),
-            "rewards": np.arange(4.0), "init_state_dict": {"qpos": np.zeros(5)}}  # fmt: skip
+    rng = np.random.default_rng(0)
+    trajs = [{"observations": rng.normal(size=(4, 3)), "actions": rng.normal(size=(4, 2)),
+              "rewards": rng.normal(size=4), "init_state_dict": {"qpos": rng.normal(size=5)}} for _ in range(2)]
     path = tmp_path / "ok.pickle"
-    path.write_bytes(pickle.dumps([traj, traj], protocol=3))
+    path.write_bytes(pickle.dumps(trajs, protocol=3))
     demos = load_hand_dapg_demos(path)
-    assert len(demos) == 2 and np.array_equal(demos[1]["rewards"], np.arange(4.0))
+    assert len(demos) == 2
+    for demo, traj in zip(demos, trajs):  # every array as written, in order, as float64
+        for key in ("observations", "actions", "rewards"):
+            assert np.array_equal(demo[key], traj[key]) and demo[key].dtype == np.float64, key
+        assert demo["init_state_dict"].keys() == {"qpos"}
+        assert np.array_equal(demo["init_state_dict"]["qpos"], traj["init_state_dict"]["qpos"])
