@@ -9,6 +9,7 @@ import time
 import pytest
 import torch
 from shared_data import DOOR_DEMOS, expert, needs_shared
+from terminal import as_from_a_terminal
 
 from dexrl.envs import make_env
 from dexrl.evaluation import evaluate
@@ -132,7 +133,7 @@ def test_ctrl_c_in_a_tool_says_interrupted_without_a_traceback(tmp_path):
     save_policy(GaussianMLP(39, 28), tmp_path / "policy.pt")
     proc = subprocess.Popen([sys.executable, "-m", "dexrl.cli.eval", "task=door", f"policy={tmp_path / 'policy.pt'}",
                              "episodes=100000", "threads=1", f"hydra.run.dir={tmp_path / 'run'}"], cwd=tmp_path,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, preexec_fn=as_from_a_terminal)
     deadline = time.time() + 120
     while not (tmp_path / "run" / ".hydra" / "config.yaml").exists() and time.time() < deadline:
         time.sleep(0.05)

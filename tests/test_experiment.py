@@ -18,6 +18,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from shared_data import DOOR_DEMOS, needs_shared
+from terminal import as_from_a_terminal
 
 from dexrl._atomic import write_atomically, write_text_atomically
 from dexrl.algorithms import AGENTS
@@ -509,7 +510,7 @@ def test_ctrl_c_and_sigterm_say_which_checkpoint_is_kept_and_how_to_go_on(tmp_pa
     every, first = (1, "iter_000001.pt") if signum == signal.SIGINT else (100, "iter_000000.pt")
     args = ["algo=npg", "iterations=5", f"checkpoint_every={every}", *TINY, f"hydra.run.dir={tmp_path}"]
     proc = subprocess.Popen([sys.executable, "-m", "dexrl.cli.train", *args], cwd=REPO, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=as_from_a_terminal)
     deadline = time.time() + 300
     while not (tmp_path / "checkpoints" / first).exists() and time.time() < deadline:
         time.sleep(0.01)
