@@ -139,6 +139,9 @@ def test_ctrl_c_in_a_tool_says_interrupted_without_a_traceback(tmp_path):
         time.sleep(0.05)
     time.sleep(2)  # into the episodes
     proc.send_signal(signal.SIGINT)
-    stderr = proc.communicate(timeout=120)[1]
+    try:
+        stderr = proc.communicate(timeout=120)[1]
+    finally:
+        proc.kill()  # not left running (100000 episodes) if it did not stop
     assert proc.returncode == 130 and stderr.strip().splitlines()[-1] == "dexrl-eval: interrupted", stderr
     assert "Traceback" not in stderr

@@ -515,7 +515,10 @@ def test_ctrl_c_and_sigterm_say_which_checkpoint_is_kept_and_how_to_go_on(tmp_pa
     while not (tmp_path / "checkpoints" / first).exists() and time.time() < deadline:
         time.sleep(0.01)
     proc.send_signal(signum)
-    stderr = proc.communicate(timeout=120)[1]
+    try:
+        stderr = proc.communicate(timeout=120)[1]
+    finally:
+        proc.kill()
     assert proc.returncode == code and "Traceback" not in stderr, stderr
     kept = re.search(rf"dexrl: {what}; its latest checkpoint, of iteration (\d), is (\S+): `(dexrl [^`]+)` "
                      r"continues from there", stderr)
