@@ -9,6 +9,7 @@ from pathlib import Path
 
 import torch
 
+from ._atomic import write_text_atomically
 from .config import EvalConfig, fixed_scale, one_of, refuse_bad_values, seed_check, thread_checks
 from .envs import REWARDS, check_scales, make_env
 from .evaluation import MAX_EVAL_ENVS, eval_num_envs, evaluate
@@ -75,7 +76,7 @@ def run_eval(cfg: EvalConfig, out_dir: Path, actor=None) -> dict:
               "success_rate": stats.success_rate, "mean_return": stats.mean_return,
               "per_episode": stats.as_records()}
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "episodes.json").write_text(json.dumps(result, indent=1))
+    write_text_atomically(out_dir / "episodes.json", json.dumps(result, indent=1))
     return result
 
 

@@ -5,6 +5,7 @@ import csv
 import io
 from pathlib import Path
 
+from .._atomic import write_text_atomically
 from .figures import heatmap
 
 GRID_CSV = "robustness.csv"
@@ -19,7 +20,7 @@ def write_grid(cells: list[dict], out_dir: Path, title: str) -> tuple[Path, Path
     writer = csv.DictWriter(buffer, COLUMNS, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
     writer.writerows(cells)
-    (out_dir / GRID_CSV).write_text(buffer.getvalue())
+    write_text_atomically(out_dir / GRID_CSV, buffer.getvalue())
     return out_dir / GRID_CSV, heatmap(cells, out_dir / GRID_PNG, title)
 
 
