@@ -11,6 +11,7 @@ from torchrl.envs.utils import check_env_specs
 from shared_data import expert, needs_shared
 
 from dexrl.envs import TASKS, make_env
+from dexrl.envs.model import asset_dir
 from dexrl.envs.rotations import quat2euler, quat2mat
 from dexrl.policies import load_policy
 
@@ -346,6 +347,66 @@ def test_a_resized_ball_starts_resting_on_the_table_and_a_resized_hammer_keeps_i
     hammer.reset()
     body = hammer.batch.model.body(hammer.task.object_body).id
     np.testing.assert_allclose(hammer._fields["body_ipos"][:, body], 1.5 * hammer.batch.model.body_ipos[[body, body]])
+
+
+def _scaled_by_mujoco(task: str, size: float, drawn: mujoco.MjModel) -> mujoco.MjModel:
+    """The task's model with its object's geoms, sites and centre of mass scaled in the MJCF, compiled by
+    MuJoCo, its bodies placed as in drawn (a reset's model): what dexrl's per-simulation edit of the
+    compiled model must amount to."""
+    spec = mujoco.MjSpec.from_file(str(asset_dir() / f"adroit_{task}.xml"))
+    body = spec.body(TASKS[task].object_body)
+    for part in (*body.geoms, *body.sites):
+        part.size, part.pos = np.array(part.size) * size, np.array(part.pos) * size
+    if body.explicitinertial:  # else MuJoCo computes it from the scaled geoms
+        body.ipos = np.array(body.ipos) * size
+    model = spec.compile()
+    # the reset's draws, the scaled inertia, dexrl's servo gains (dexrl.envs.model): all but the geometry
+    for field in ("body_pos", "body_quat", "body_mass", "body_inertia", "actuator_gainprm", "actuator_biasprm"):
+        getattr(model, field)[:] = getattr(drawn, field)
+    mujoco.mj_setConst(model, mujoco.MjData(model))  # the constants that follow from them, as the env's reset does
+    return model
+
+
+@pytest.mark.parametrize("task", ["relocate", "hammer", "pen"])
+@pytest.mark.parametrize("size", [0.7, 1.3])
+def test_a_resized_object_collides_as_one_built_at_that_size(task, size):
+    """Contacts between the hand and a resized object, and the step they give, are those of the object made
+    that size in the MJCF: MuJoCo tests the bodies' bounding boxes (bvh_aabb) before the geoms, and those must
+    follow the per-simulation geoms (mujoco.batch keeps them so), or a finger inside a grown object's surface
+    but outside its old box touches nothing."""
+    env = make_env(task, num_envs=1, seed=0, size_scale=size, threads=1)
+    env.reset()
+    ours = env.batch.get_model(0)
+    body = ours.body(TASKS[task].object_body).id
+    ref = _scaled_by_mujoco(task, size, ours)
+    boxes = slice(ours.body_bvhadr[body], ours.body_bvhadr[body] + ours.body_bvhnum[body])
+    np.testing.assert_allclose(ours.bvh_aabb[boxes], ref.bvh_aabb[boxes], atol=1e-9)
+
+    geoms = set(np.flatnonzero(ours.geom_bodyid == body))
+    joints = [ours.joint(f"OBJ{axis}").qposadr[0] for axis in ("Tx", "Ty", "Tz", "Rx", "Ry", "Rz")]
+    data, ref_data = mujoco.MjData(ours), mujoco.MjData(ref)
+    mujoco.mj_forward(ours, data)
+    to_palm = data.site_xpos[ours.site("S_grasp").id] - data.xpos[body]
+    rng, touched = np.random.default_rng(0), 0
+    for _ in range(300):  # the object about the palm, turned every way
+        qpos = np.zeros(ours.nq)
+        qpos[joints[:3]], qpos[joints[3:]] = to_palm + rng.normal(0, 0.05, 3), rng.uniform(-np.pi, np.pi, 3)
+        pairs = []
+        for model, d in ((ours, data), (ref, ref_data)):
+            d.qpos[:] = qpos
+            mujoco.mj_forward(model, d)
+            pairs.append(sorted((c.geom1, c.geom2) for c in d.contact[:d.ncon] if {c.geom1, c.geom2} & geoms))
+        assert pairs[0] == pairs[1]
+        touched += bool(pairs[1])
+        if pairs[1]:  # and the simulation steps from there as MuJoCo's own model does
+            env.batch.state[:] = 0
+            env.batch.bind("qpos")[0] = qpos
+            env.batch.step(nstep=1)
+            mujoco.mj_resetData(ref, ref_data)
+            ref_data.qpos[:] = qpos
+            mujoco.mj_step(ref, ref_data)
+            np.testing.assert_allclose(env.batch.bind("qvel")[0], ref_data.qvel, rtol=0, atol=1e-9)
+    assert touched > 50  # the poses do bring hand and object into contact
 
 
 def test_every_scaling_starts_from_the_same_initial_states():
