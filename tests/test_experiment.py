@@ -341,6 +341,24 @@ def test_rows_of_an_attempt_that_crashed_before_its_first_checkpoint_are_dropped
 
 
 @needs_shared
+def test_an_attempt_that_failed_before_its_first_checkpoint_leaves_no_second_wandb_run(tmp_path):
+    """Its W&B run would be synced beside the one that redoes its work; the run folder keeps one."""
+    run = tmp_path / "run"
+    failing = Experiment(composed("algo=npg", "iterations=2", "checkpoint_every=100", *TINY, "wandb=true"), run)
+    failing._evaluate = lambda: (_ for _ in ()).throw(RuntimeError("the evaluation broke"))  # at iteration 0
+    with pytest.raises(RuntimeError, match="the evaluation broke"):
+        failing.run()
+    assert not list((run / "checkpoints").glob("*.pt"))
+    assert [r.name.rsplit("-", 1)[1] for r in (run / "wandb").glob("offline-run-*")] == [failing.log.wandb_id]
+    again = Experiment(composed("algo=npg", "iterations=1", "checkpoint_every=100", "resume=true", *TINY, "wandb=true"),
+                       run)
+    again.run()
+    (kept,) = (run / "wandb").glob("offline-run-*")
+    assert kept.name.rsplit("-", 1)[1] == again.log.wandb_id
+    assert (kept / f"run-{again.log.wandb_id}.wandb").stat().st_size > 0
+
+
+@needs_shared
 def test_the_seed_fixes_a_run_and_another_seed_gives_another(tmp_path):
     runs = {name: tmp_path / name for name in ("a", "b", "other")}
     for name, run in runs.items():

@@ -169,7 +169,7 @@ class Experiment:
         self._lock = claim_run_folder(self.run_dir)
         if resume_from is None:  # a run in progress from here on (dexrl-report), until its setup fails
             self._write_config()
-        self.log: Optional[RunLog] = None  # set up last in _build: only a resume's CSV cut fails after it
+        self.log: Optional[RunLog] = None  # set up last in _build: only a resume's config write follows it
         try:
             self._build(resume_from)
         except BaseException:
@@ -207,12 +207,10 @@ class Experiment:
             wandb_id = self._restore(load_checkpoint(resume_from))
             LOGGER.info("resuming from %s: iteration %d done, %d env steps", resume_from, self.iteration,
                         self.env_steps)
-        self.log = RunLog(self.run_dir, cfg.wandb, asdict(cfg), wandb_id)
+        self.log = RunLog(self.run_dir, cfg.wandb, asdict(cfg), wandb_id,
+                          resumed_at=None if resume_from is None else self.iteration)
         if resume_from is not None:  # a fresh run wrote its config.json when it claimed the folder
-            self.log.truncate_after(self.iteration)
             self._write_config()
-        else:  # an attempt killed before its first checkpoint logged rows that this run logs again
-            self.log.discard_rows()
 
     def _write_config(self) -> None:
         write_text_atomically(self.run_dir / CONFIG_FILE, json.dumps(asdict(self.cfg), indent=1))

@@ -1,11 +1,15 @@
 """Metrics of a run: CSV (torchrl's CSVLogger) and an offline W&B run, both flushed as they go.
 
-On resume, CSV rows written after the checkpoint being resumed are dropped (on
-a fresh start, all rows an earlier attempt left without a checkpoint), so the
-files read as if the run had never stopped.
+On resume, CSV rows written after the checkpoint being resumed are dropped, so
+the files read as if the run had never stopped; the W&B run continues under its
+id, and W&B ignores the rows logged again for steps it already has (a resume
+redoes them exactly, so they are the same but for timings). On a fresh start,
+an earlier attempt that was cut off before its first checkpoint leaves nothing
+behind: its CSV rows and its W&B run are removed, since its work is redone.
 """
 
 import os
+import shutil
 import warnings
 from pathlib import Path
 from typing import Optional
@@ -16,10 +20,20 @@ from ..run_folder import scalar_line
 from .._atomic import write_atomically
 
 
+WANDB_DIR = "wandb"
+
+
 class RunLog:
-    def __init__(self, run_dir: Path, use_wandb: bool, config: dict, wandb_id: Optional[str] = None):
+    """resumed_at: the iteration of the checkpoint a resume continues from (None: a fresh start)."""
+
+    def __init__(self, run_dir: Path, use_wandb: bool, config: dict, wandb_id: Optional[str] = None,
+                 resumed_at: Optional[int] = None):
         self.run_dir = run_dir
         self.csv = CSVLogger(exp_name="metrics", log_dir=str(run_dir))
+        if resumed_at is None:
+            self._discard_attempt()
+        else:
+            self._truncate_after(resumed_at)
         self.wandb = None
         self.wandb_id = wandb_id
         if use_wandb:
@@ -46,12 +60,15 @@ class RunLog:
         if self.wandb is not None:
             self.wandb.experiment.log({k: float(v) for k, v in metrics.items()}, step=step)
 
-    def discard_rows(self) -> None:
-        """Remove the CSV files an attempt left without a checkpoint: its work is redone from the start."""
+    def _discard_attempt(self) -> None:
+        """Remove the CSV files and W&B runs an attempt left without a checkpoint: its work is redone from the
+        start, and W&B would otherwise hold it as a second run."""
         for path in self.scalars_dir.rglob("*.csv"):
             path.unlink()
+        for path in (self.run_dir / WANDB_DIR).glob("offline-run-*"):
+            shutil.rmtree(path)
 
-    def truncate_after(self, step: int) -> None:
+    def _truncate_after(self, step: int) -> None:
         """Drop CSV rows logged after `step` (work lost with a crash, redone on resume), and lines a crash
         damaged (a warning names the file)."""
         for path in self.scalars_dir.rglob("*.csv"):
