@@ -29,6 +29,7 @@ from dexrl.envs import make_env
 from dexrl.experiment import Experiment
 from dexrl.experiment.experiment import validate
 from dexrl.policies import DeterministicMLP, load_policy, policy_actor
+from dexrl.skipped_update import SkippedUpdate
 
 TINY = ["iterations=2", "trajectories_per_iter=4", "num_envs=4", "eval.episodes=2", "eval.every=1", "wandb=false",
         "progress=false", "threads=1", f"demos.path={DOOR_DEMOS}", "algo.hidden_sizes=[16,16]",
@@ -88,7 +89,7 @@ def test_a_non_finite_loss_skips_the_gradient_step_and_changes_nothing():
     batch = EpisodeSampler(env, agent.actor, 2).sample()
     batch["next", "reward"][:] = float("nan")  # every transition's TD target is NaN
     before = copy.deepcopy(agent.loss.state_dict())
-    with pytest.warns(UserWarning, match=r"4 of 4 DDPG gradient steps skipped \(non-finite loss or gradient\)"):
+    with pytest.warns(SkippedUpdate, match=r"4 of 4 DDPG gradient steps skipped \(non-finite loss or gradient\)"):
         metrics = agent.update(batch)
     assert (metrics["ddpg/skipped"], metrics["ddpg/gradient_steps"], agent.gradient_steps) == (4.0, 0.0, 0)
     after = agent.loss.state_dict()

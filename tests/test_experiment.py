@@ -2,6 +2,7 @@
 
 import fcntl
 import json
+import logging
 import os
 import re
 import shlex
@@ -202,6 +203,21 @@ def test_a_skipped_update_is_warned_about_in_the_runs_log(tmp_path):
     log = (run / "train.log").read_text()
     assert re.search(r"WARNING.*behaviour cloning skipped \d+ minibatch step\(s\) with a non-finite loss", log)
     assert json.loads((run / "summary.json").read_text())["iterations"] == 1
+
+
+def test_a_warning_repeated_at_later_iterations_reaches_the_log_each_time(caplog):
+    """Python shows a warning from one line once per process; a run logs each skipped value fit."""
+    from dexrl.cli.train import log_warnings
+    from dexrl.policies.value import ValueBaseline, ValueFitter
+
+    log_warnings()
+    fitter = ValueFitter(ValueBaseline(obs_dim=3, hidden_sizes=(4,)))
+    obs, steps, targets = torch.zeros(8, 3), torch.zeros(8), torch.full((8,), float("nan"))
+    with caplog.at_level(logging.WARNING, logger="py.warnings"):
+        for _ in range(3):  # three iterations whose returns are not finite
+            assert fitter.fit(obs, steps, targets)["value_skipped"] == 1.0
+    skips = [r for r in caplog.records if "value fit skipped: its loss on this iteration" in r.getMessage()]
+    assert len(skips) == 3
 
 
 def test_the_summary_takes_n_from_sampled_episodes_and_the_final_success_from_the_last_evaluation(tmp_path):

@@ -16,6 +16,7 @@ from dexrl.losses import BCLoss, DAPGLoss, behaviour_cloning, gaussian_kl, set_n
 from dexrl.policies.gaussian_mlp import GaussianMLP, make_actor
 from dexrl.policies.mjrl import load_mjrl_policy
 from dexrl.policies.value import ValueBaseline, ValueFitter, make_value_module
+from dexrl.skipped_update import SkippedUpdate
 
 OBS, ACT, N_RL, N_DEMO, K = 3, 2, 5, 3, 4
 
@@ -243,7 +244,7 @@ def test_value_fitter_skips_non_finite_targets_and_leaves_the_baseline_as_it_was
     targets[5] = float("nan")
     fitter = ValueFitter(ValueBaseline(obs.shape[1]))
     before = copy.deepcopy(fitter.state_dict())
-    with pytest.warns(UserWarning, match="value fit skipped: its loss on this iteration's returns is non-finite"):
+    with pytest.warns(SkippedUpdate, match="value fit skipped: its loss on this iteration's returns is non-finite"):
         result = fitter.fit(obs, step_count, targets)
     assert result["value_skipped"] == 1.0
     assert all(torch.equal(a, b) for a, b in zip(before["net"].values(), fitter.state_dict()["net"].values()))
@@ -253,7 +254,7 @@ def test_value_fitter_that_diverges_is_rolled_back():
     obs, step_count, targets = synthetic_values(n=256)
     fitter = ValueFitter(ValueBaseline(obs.shape[1]), lr=1e30)  # Adam's first step overflows the weights
     before = copy.deepcopy(fitter.state_dict())
-    with pytest.warns(UserWarning, match="value fit skipped: it diverged"):
+    with pytest.warns(SkippedUpdate, match="value fit skipped: it diverged"):
         result = fitter.fit(obs, step_count, targets)
     assert result["value_skipped"] == 1.0
     assert all(torch.equal(a, b) for a, b in zip(before["net"].values(), fitter.state_dict()["net"].values()))
@@ -265,7 +266,7 @@ def test_behaviour_cloning_skips_non_finite_steps_and_keeps_the_policy_finite():
     obs, act = torch.randn(64, 4, generator=g), torch.rand(64, 2, generator=g) * 2 - 1
     obs[3, 1] = float("inf")
     net = GaussianMLP(4, 2, (8,))
-    with pytest.warns(UserWarning, match="behaviour cloning skipped 2 minibatch step"):
+    with pytest.warns(SkippedUpdate, match="behaviour cloning skipped 2 minibatch step"):
         losses = behaviour_cloning(net, obs, act, epochs=2, batch_size=16, generator=g)
     assert all(np.isfinite(losses)) and all(torch.isfinite(p).all() for p in net.parameters())
 

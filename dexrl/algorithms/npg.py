@@ -30,6 +30,7 @@ from ..losses.dapg import WEIGHTINGS
 from ..optim.npg import CG_INITS, CG_STOPS, STEP_RULES, NaturalGradient
 from ..policies import GaussianMLP, make_actor, policy_record
 from ..policies.value import ValueBaseline, ValueFitter, make_value_module
+from ..skipped_update import SkippedUpdate
 
 FLAT_ADVANTAGES = ("zero", "whiten")  # PolicyGradientConfig.flat_advantages values
 
@@ -170,7 +171,8 @@ class PolicyGradientAgent:
 
         step = self.optimizer.step(objective, mean_kl)
         if step["skipped"]:
-            warnings.warn(f"iteration {self.iteration}: NPG update skipped ({step['reason']})", stacklevel=2)
+            warnings.warn(f"iteration {self.iteration}: NPG update skipped ({step['reason']})", SkippedUpdate,
+                          stacklevel=2)
         self.policy.clamp_log_std_()
         with torch.no_grad():
             kl = mean_kl().item()

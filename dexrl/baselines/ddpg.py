@@ -27,6 +27,7 @@ from torchrl.objectives import SoftUpdate
 from ..config import DDPGConfig, one_of
 from ..envs import AdroitEnv
 from ..policies import DeterministicMLP, policy_record
+from ..skipped_update import SkippedUpdate
 from .critic import QCritic
 from .demo_episodes import replay_demo_episodes
 from .loss import DDPGfDLoss
@@ -148,7 +149,7 @@ class DDPGAgent:
                 done.append(result)
         if skipped:
             warnings.warn(f"{skipped} of {steps} DDPG gradient steps skipped (non-finite loss or gradient)",
-                          stacklevel=2)
+                          SkippedUpdate, stacklevel=2)
         return done, skipped, time.perf_counter() - start
 
     def _metrics(self, name: str, runs: list[tuple[list[dict], int, float]]) -> dict:

@@ -15,6 +15,7 @@ import os
 import re
 import shlex
 import sys
+import warnings
 from pathlib import Path
 
 import hydra
@@ -22,12 +23,20 @@ from hydra.core.hydra_config import HydraConfig
 
 from ..experiment import Experiment, ExperimentConfig, RunStopped
 from ..run_folder import CHECKPOINT_DIR, checkpoint_iteration, latest_checkpoint
+from ..skipped_update import SkippedUpdate
 from ._hydra import CONF_DIR, friendly_errors, register_configs, typed_config
+
+
+def log_warnings() -> None:
+    """Warnings into the run folder's train.log, not only stderr; skipped updates each time (Python shows a
+    warning from one line once per process, and a value fit skipped at two iterations warns alike)."""
+    logging.captureWarnings(True)
+    warnings.filterwarnings("always", category=SkippedUpdate)
 
 
 @friendly_errors("dexrl")
 def _main(cfg) -> dict:
-    logging.captureWarnings(True)  # skipped updates warn: into the run folder's train.log, not only stderr
+    log_warnings()
     algo = HydraConfig.get().runtime.choices.get("algo", "")
     if algo.endswith("_schema"):  # registered in the algo group for the YAML files' defaults lists
         options = sorted(p.stem for p in (Path(CONF_DIR) / "algo").glob("*.yaml"))

@@ -13,6 +13,7 @@ from tensordict.nn import ProbabilisticTensorDictSequential
 from dexrl.policies.gaussian_mlp import GaussianMLP, make_actor
 
 from .policy_loss import PolicyLoss
+from ..skipped_update import SkippedUpdate
 
 __all__ = ["BCLoss", "behaviour_cloning", "set_normalisation_from_demos"]
 
@@ -104,7 +105,7 @@ def behaviour_cloning(
         history.append(float(np.mean(losses)) if losses else float("nan"))
     if skipped:
         warnings.warn(f"behaviour cloning skipped {skipped} minibatch step(s) with a non-finite loss or gradient",
-                      stacklevel=2)
+                      SkippedUpdate, stacklevel=2)
     if loss_type == "mse":
         with torch.no_grad():
             net.log_std.copy_(act.std(0, correction=0).log())

@@ -12,6 +12,8 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 
+from ..skipped_update import SkippedUpdate
+
 __all__ = ["ValueBaseline", "ValueFitter", "make_value_module"]
 
 
@@ -101,7 +103,7 @@ class ValueFitter:
         return {"value_loss_before": before, "value_loss_after": after, "value_skipped": 0.0}
 
     def _skipped(self, before: float, why: str) -> dict[str, float]:
-        warnings.warn(f"value fit skipped: {why}", stacklevel=3)
+        warnings.warn(f"value fit skipped: {why}", SkippedUpdate, stacklevel=3)
         return {"value_loss_before": before, "value_loss_after": before, "value_skipped": 1.0}
 
     @torch.no_grad()
