@@ -153,13 +153,21 @@ def test_keys_added_with_plus_that_no_setting_reads_are_refused(config_name, ove
     ("task=relocate task.mass_scale=[2,1]", "task.mass_scale must be positive with low <= high, got [2, 1]"),
     ("algo=npg algo.rl=false", "algo.rl/bc_epochs must be rl=true or bc_epochs > 0 (else nothing is trained), "
                                "got (False, 0)"),
-    ("algo=ddpg algo.rl=false", "algo.rl/pretrain_steps must be rl=true or pretrain_steps > 0"),
+    ("algo=ddpg algo.rl=false", "algo.rl/update_to_data/pretrain_steps must be rl=true with update_to_data > 0, "
+                                "or pretrain_steps > 0 (else nothing is trained), got (False, 1.0, 0)"),
+    ("algo=ddpg algo.update_to_data=0", "algo.rl/update_to_data/pretrain_steps must be rl=true with "
+                                        "update_to_data > 0, or pretrain_steps > 0 (else nothing is trained), "
+                                        "got (True, 0.0, 0)"),
+    ("algo=npg algo.init_log_std=-5", "algo.init_log_std must be >= algo.min_log_std (the floor of the policy's "
+                                      "log std, else its first episodes are sampled below it), got (-5.0, -3.0)"),
     ("checkpoint_every=0", "checkpoint_every must be >= 1, got 0"),
     ("eval.episodes=0", "eval.episodes must be >= 1, got 0"),
     ("eval.every=-1", "eval.every must be >= 0, got -1"),
     ("trajectories_per_iter=0", "trajectories_per_iter must be >= 1, got 0"),
     ("iterations=-1", "iterations must be >= 0, got -1"),
-    ("num_envs=-1", "num_envs must be >= 0 (0: trajectories_per_iter), got -1"),
+    ("num_envs=-1", "num_envs must be >= 0 (0: trajectories_per_iter) and at most trajectories_per_iter (more "
+                    "would simulate episodes that are thrown away), got -1"),
+    ("num_envs=201", "num_envs must be >= 0 (0: trajectories_per_iter) and at most trajectories_per_iter"),
     ("reward.type=dense", "reward.type must be shaped or sparse, got 'dense'"),
 ])
 def test_bad_algorithm_and_thread_values_are_refused_by_name(override, message):

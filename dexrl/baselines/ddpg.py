@@ -82,8 +82,9 @@ class DDPGAgent:
              ">= 0, and 0 unless algo.n_step > 1", cfg.nstep_weight),
             (cfg.pretrain_steps >= 0 and (cfg.pretrain_steps == 0 or cfg.demos_in_buffer), "algo.pretrain_steps",
              ">= 0, and 0 unless algo.demos_in_buffer", cfg.pretrain_steps),
-            (cfg.rl or cfg.pretrain_steps > 0, "algo.rl/pretrain_steps",
-             "rl=true or pretrain_steps > 0 (else nothing is trained)", (cfg.rl, cfg.pretrain_steps)),
+            ((cfg.rl and cfg.update_to_data > 0) or cfg.pretrain_steps > 0, "algo.rl/update_to_data/pretrain_steps",
+             "rl=true with update_to_data > 0, or pretrain_steps > 0 (else nothing is trained)",
+             (cfg.rl, cfg.update_to_data, cfg.pretrain_steps)),
         ]
 
     def __init__(self, cfg: DDPGConfig, env: AdroitEnv, demos: Optional[list[dict]] = None):

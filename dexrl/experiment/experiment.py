@@ -82,7 +82,9 @@ def validate(cfg: ExperimentConfig) -> None:
         seed_check(cfg.seed),
         (cfg.iterations >= 0, "iterations", ">= 0", cfg.iterations),
         (cfg.trajectories_per_iter >= 1, "trajectories_per_iter", ">= 1", cfg.trajectories_per_iter),
-        (cfg.num_envs >= 0, "num_envs", ">= 0 (0: trajectories_per_iter)", cfg.num_envs),
+        (0 <= cfg.num_envs <= cfg.trajectories_per_iter, "num_envs",
+         ">= 0 (0: trajectories_per_iter) and at most trajectories_per_iter (more would simulate episodes that "
+         "are thrown away)", cfg.num_envs),
         (cfg.eval.every >= 0, "eval.every", ">= 0", cfg.eval.every),
         (cfg.eval.episodes >= 1, "eval.episodes", ">= 1", cfg.eval.episodes),
         (cfg.checkpoint_every >= 1, "checkpoint_every", ">= 1", cfg.checkpoint_every),
