@@ -384,8 +384,8 @@ def test_generate_noise_in_action_units_and_bad_units():
         np.testing.assert_allclose(demo["actions"][0] - mean, noise.uniform(-0.1, 0.1, 26) * per_unit, atol=1e-6)
     with pytest.raises(ValueError, match="noise_units must be actuator or action, got 'rad'"):
         generate("hammer", net, episodes=1, noise_units="rad")
-    with pytest.raises(ValueError, match=r"policy takes observations of size 39 and outputs actions of size 28; "
-                                         r"task hammer has 46 and 26"):
+    with pytest.raises(ValueError, match=r"policy DeterministicMLP \(given to generate\) takes observations of size "
+                                         r"39, the task gives 46"):
         generate("hammer", DeterministicMLP(39, 28, [8]), episodes=1)  # a DDPG policy, checked like any other
 
 
@@ -462,7 +462,8 @@ def test_policy_that_never_succeeds_is_refused():
     net = GaussianMLP(46, 26)  # untrained: never hammers the nail in
     with pytest.raises(GenerationFailed, match=r"succeeded on 0 of 4 hammer episodes .*needed 2"):
         generate("hammer", net, episodes=2, noise=0.1, seed=0, max_attempts=4)
-    with pytest.raises(ValueError, match="task door has 39 and 28"):
+    with pytest.raises(ValueError, match=r"GaussianMLP \(given to generate\) takes observations of size 46, the "
+                                         r"task gives 39"):
         generate("door", net, episodes=1)
 
 

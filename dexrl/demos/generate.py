@@ -26,6 +26,7 @@ import torch
 from ..config import GenerateConfig, fixed_scale, refuse_bad_values, seed_check, thread_checks
 from ..envs import TASKS, check_task, make_env
 from ..policies import load_task_policy
+from ..policies.gaussian_mlp import check_sizes
 from . import HDF5_SUFFIXES, expert_demos_file, save_demos
 
 __all__ = ["NOISE_UNITS", "GenerateResult", "GenerationFailed", "generate", "generate_file", "noise_generator"]
@@ -82,9 +83,8 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
     if not isinstance(policy_net, torch.nn.Module):
         policy_net = load_task_policy(Path(policy_net), task)
     sizes = (getattr(policy_net, "obs_dim", None), getattr(policy_net, "act_dim", None))  # dexrl's policies
-    if None not in sizes and sizes != (task_cls.obs_dim, task_cls.act_dim):
-        raise ValueError(f"policy takes observations of size {policy_net.obs_dim} and outputs actions of size "
-                         f"{policy_net.act_dim}; task {task} has {task_cls.obs_dim} and {task_cls.act_dim}")
+    if None not in sizes:
+        check_sizes(f"{type(policy_net).__name__} (given to generate)", *sizes, task_cls.obs_dim, task_cls.act_dim)
     num_envs = int(num_envs or min(2 * episodes, 64))
     max_attempts = int(max_attempts or 20 * episodes)
     env = make_env(task, num_envs=num_envs, reward="shaped", seed=seed, threads=threads, mass_scale=mass_scale,
