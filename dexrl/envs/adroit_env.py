@@ -183,8 +183,10 @@ class AdroitEnv(EnvBase):
         by the released env's set_env_state; keys that follow from those (hammer:
         target_pos; relocate: hand_qpos, palm_pos) are accepted and not read.
         Each value is one state for all simulations or one row per simulation; a
-        missing key, a wrong shape, a non-finite value or a state MuJoCo cannot
-        simulate is refused. The object's scales are drawn as at a reset.
+        missing key, a wrong shape, a non-finite value or a state that MuJoCo's
+        forward pass flags as diverging (huge qpos or qvel) is refused; a state that
+        goes unstable only when stepped is flagged by the step, as any other. The
+        object's scales are drawn as at a reset.
         """
         n, model, task = self.num_envs, self.batch.model, self.task
         unknown = set(fields) - set(task.state_fields) - set(task.derived_state_keys)
