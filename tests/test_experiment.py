@@ -104,7 +104,7 @@ def test_bad_config_is_refused_at_start(tmp_path):
     assert wrong_type.returncode != 0
     assert "Value 'big' of type 'str' could not be converted to Float" in wrong_type.stderr
     negative = run_cli("algo.step_size=-1", out)
-    assert negative.returncode == 2 and "dexrl: error: algo.step_size must be > 0, got -1.0" in negative.stderr
+    assert negative.returncode == 2 and "dexrl: error: algo.step_size must be > 0 and finite, got -1.0" in negative.stderr
     task = run_cli("task=drawer", out)
     assert task.returncode != 0 and "Could not find 'task/drawer'" in task.stderr  # Hydra's, with the valid ones
     schema = run_cli("algo=ddpg_schema", out)
@@ -139,6 +139,7 @@ def test_keys_added_with_plus_that_no_setting_reads_are_refused(config_name, ove
                              "clones), got 0"),
     ("algo=npg algo.bc_candidates=2", "algo.bc_candidates must be >= 1, and 1 unless algo.bc_epochs > 0"),
     ("algo.value_batch_size=0", "algo.bc_batch_size/value_batch_size/value_epochs must be >= 1 each, got (32, 0, 2)"),
+    ("algo.step_size=inf", "algo.step_size must be > 0 and finite, got inf"),
     ("algo.cg_init=ones", "algo.cg_init must be zero or gradient, got 'ones'"),
     ("algo.cg_stop=never", "algo.cg_stop must be relative or absolute, got 'never'"),
     ("algo.flat_advantages=keep", "algo.flat_advantages must be zero or whiten, got 'keep'"),

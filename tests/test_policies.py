@@ -183,6 +183,11 @@ def test_a_dexrl_policy_file_with_missing_or_misfit_parts_is_refused_by_name(tmp
         torch.save({**record, key: value}, malformed)
         with pytest.raises(ValueError, match=rf"malformed_{key}\.pt \(dexrl-policy/1\) has malformed {key}"):
             load_policy(malformed)
+    diverged = tmp_path / "diverged.pt"  # e.g. a step that overflowed: evaluated, it would score 0 without a word
+    torch.save({**record, "state_dict": {**record["state_dict"], "log_std": torch.full((28,), float("nan"))}},
+               diverged)
+    with pytest.raises(ValueError, match=r"policy file .*diverged\.pt has non-finite weights in log_std$"):
+        load_policy(diverged)
     cut = tmp_path / "cut.pt"
     save_policy(net, cut)
     cut.write_bytes(cut.read_bytes()[:1000])

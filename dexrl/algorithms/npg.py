@@ -13,6 +13,7 @@ episodes succeed most often (an option beyond the paper: docs/algorithms.md).
 """
 
 import copy
+import math
 import warnings
 from collections.abc import Callable
 from typing import Optional
@@ -49,7 +50,7 @@ class PolicyGradientAgent:
     def checks(cfg: PolicyGradientConfig) -> list[tuple]:
         """(ok, key, expected, got) for each value of the family."""
         return [
-            (cfg.step_size > 0, "algo.step_size", "> 0", cfg.step_size),
+            (0 < cfg.step_size < math.inf, "algo.step_size", "> 0 and finite", cfg.step_size),
             one_of("algo.bc_loss", cfg.bc_loss, LOSS_TYPES),
             one_of("algo.weighting", cfg.weighting, WEIGHTINGS),
             one_of("algo.step_rule", cfg.step_rule, STEP_RULES),

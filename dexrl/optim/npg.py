@@ -134,8 +134,8 @@ class NaturalGradient:
             raise ValueError(f"cg_init must be {' or '.join(map(repr, CG_INITS))}, got {cg_init!r}")
         if cg_stop not in CG_STOPS:
             raise ValueError(f"cg_stop must be {' or '.join(map(repr, CG_STOPS))}, got {cg_stop!r}")
-        if step_size <= 0:
-            raise ValueError(f"step_size must be > 0, got {step_size}")
+        if not 0 < step_size < math.inf:
+            raise ValueError(f"step_size must be > 0 and finite, got {step_size}")
         self.params = [p for p in params if p.requires_grad]
         self.step_size = step_size
         self.damping = damping
@@ -213,6 +213,8 @@ class NaturalGradient:
         kl_scale = 2.0 if self.step_rule == "kl" else 1.0
         alpha = math.sqrt(kl_scale * self.step_size / gFg)
         full_step = alpha * x
+        if not (math.isfinite(alpha) and torch.isfinite(full_step).all()):  # gᵀF⁻¹g so small that α overflows
+            return skip(f"non-finite step (α = {alpha:.3g})")
         # Quadratic KL model with the actual (damped) F, one extra Fvp.
         predicted_kl = 0.5 * (full_step @ Fvp(full_step)).item()
 

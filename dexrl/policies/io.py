@@ -74,6 +74,10 @@ def policy_from_record(record: dict, path="policy", obs_dim: int | None = None, 
         raise ValueError(f"policy file {path}: its weights do not fit its sizes (obs {record['obs_dim']}, act "
                          f"{record['act_dim']}, hidden {list(hidden)}): {'; '.join(differ[:3])}"
                          + (f"; and {len(differ) - 3} more" if len(differ) > 3 else ""))
+    broken = [k for k, v in record["state_dict"].items() if not torch.isfinite(v).all()]
+    if broken:
+        raise ValueError(f"policy file {path} has non-finite weights in {', '.join(broken[:3])}"
+                         + (f" and {len(broken) - 3} more" if len(broken) > 3 else ""))
     net.load_state_dict(record["state_dict"])
     return net
 
