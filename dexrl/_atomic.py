@@ -1,10 +1,14 @@
-"""Files that survive a crash: written to a temporary file, then renamed into place."""
+"""Files that survive a crash: written to a temporary file, then renamed into place; and folders checked
+for writing before the work that fills them."""
 
 import os
+import tempfile
 from pathlib import Path
 from typing import IO, Callable
 
-__all__ = ["write_atomically", "write_text_atomically"]
+from ._errors import first_line
+
+__all__ = ["check_writable_folder", "write_atomically", "write_text_atomically"]
 
 
 def write_atomically(path: Path, write: Callable[[IO], None], mode: str = "wb") -> Path:
@@ -25,3 +29,17 @@ def write_atomically(path: Path, write: Callable[[IO], None], mode: str = "wb") 
 
 def write_text_atomically(path: Path, text: str) -> Path:
     return write_atomically(path, lambda f: f.write(text), mode="w")
+
+
+def check_writable_folder(folder: Path, what: str) -> None:
+    """Refuse, before any work, a folder that cannot be written (or its nearest existing parent, if it is
+    still to be made): a file made there and removed, since permission bits do not tell (root, read-only
+    mounts). what names the setting, e.g. "out=demos.hdf5"."""
+    folder = Path(folder).absolute()
+    existing = next(p for p in (folder, *folder.parents) if p.exists())
+    if not existing.is_dir():
+        raise ValueError(f"{what}: {existing} is a file, not a folder to write into")
+    try:
+        tempfile.TemporaryFile(dir=existing).close()
+    except OSError as e:
+        raise ValueError(f"{what}: cannot write into {existing} ({e.strerror or first_line(e)})") from None

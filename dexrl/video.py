@@ -23,13 +23,14 @@ SUCCESS_GREEN = (60, 220, 60)
 
 
 def _check_backend() -> None:
+    """Refuse a MuJoCo without a usable OpenGL backend (MUJOCO_GL is the user's setting: a ValueError)."""
     backend = getattr(mujoco, "GLContext", None)
     module = getattr(backend, "__module__", "")
     if backend is None or not module.startswith(("mujoco.egl", "mujoco.osmesa", "mujoco.glfw", "mujoco.cgl")):
-        raise RuntimeError("MuJoCo has no OpenGL backend for rendering: set MUJOCO_GL=egl (or osmesa) before "
+        raise ValueError("MuJoCo has no OpenGL backend for rendering: set MUJOCO_GL=egl (or osmesa) before "
                            "importing mujoco")
     if module.startswith("mujoco.glfw") and not os.environ.get("DISPLAY"):
-        raise RuntimeError("MuJoCo renders with glfw, which needs a display: set MUJOCO_GL=egl (or osmesa) before "
+        raise ValueError("MuJoCo renders with glfw, which needs a display: set MUJOCO_GL=egl (or osmesa) before "
                            "importing mujoco (the dexrl CLI does)")
 
 

@@ -419,6 +419,21 @@ def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):
     assert blocked.returncode == 2 and "Traceback" not in blocked.stderr
     assert (f"dexrl-report: error: --out {tmp_path}/a_file/report: {tmp_path}/a_file is a file, not a folder to "
             "write the report into") in blocked.stderr
+    unwritable = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", "/sys/report"],
+                                cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert unwritable.returncode == 2 and "Traceback" not in unwritable.stderr
+    assert "dexrl-report: error: --out /sys/report: cannot write into /sys (Permission denied)" in \
+        unwritable.stderr
+    too_long = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", "/tmp/" + "x" * 300],
+                              cwd=REPO, capture_output=True, text=True, timeout=300)  # the OS's own error, one line
+    assert too_long.returncode == 2 and "Traceback" not in too_long.stderr
+    assert too_long.stderr.startswith("dexrl-report: error: [Errno 36] File name too long: '/tmp/xxx")
+    (tmp_path / "empty").mkdir()  # e.g. a mistyped folder: no report that looks like one
+    empty = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(tmp_path / "empty"), "--out",
+                            str(tmp_path / "none")], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert empty.returncode == 2 and not (tmp_path / "none").exists()
+    assert (f"dexrl-report: error: no run folders (with config.json) or dexrl-eval folders (with episodes.json or "
+            f"robustness.csv) in {tmp_path}/empty") in empty.stderr
 
 
 def test_a_seed_found_in_two_folders_is_flagged_on_both(tmp_path):

@@ -13,8 +13,9 @@ from omegaconf.errors import OmegaConfBaseException
 from .._errors import first_line
 from ..run_folder import FAILURE_FILE, RunRefused
 
-# errors a user can fix: bad input files, sizes, values (anything else is a bug: its traceback is shown)
-USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
+# errors a user can fix: bad input files, sizes, values, folders that cannot be written (OSError: missing,
+# not permitted, a name too long, a full disk); anything else is a bug, and its traceback is shown
+USER_ERRORS = (ValueError, OSError, OmegaConfBaseException)
 
 
 def sweeping() -> bool:

@@ -9,6 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from .._atomic import check_writable_folder
 from ..report import write_report
 from ..report.runs import run_counts
 from ._errors import friendly_errors
@@ -30,6 +31,7 @@ def _report(dirs: list[Path], out: Path) -> None:
     blocked = next((p for p in (out, *out.parents) if p.exists() and not p.is_dir()), None)
     if blocked is not None:  # before the runs are read
         raise ValueError(f"--out {out}: {blocked} is a file, not a folder to write the report into")
+    check_writable_folder(out, f"--out {out}")
     report = write_report(dirs, out)
     print(f"{len(report.runs)} runs ({run_counts(report.runs)}), "
           f"{len(report.skipped)} skipped, {len(report.evaluations)} evaluations")

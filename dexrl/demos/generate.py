@@ -16,13 +16,13 @@ successful episodes are kept.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from .._atomic import check_writable_folder
 from ..config import GenerateConfig, fixed_scale, refuse_bad_values, seed_check, thread_checks
 from ..envs import TASKS, check_task, make_env
 from ..policies import load_task_policy
@@ -147,9 +147,7 @@ def check_output_file(out: Path) -> None:
         raise ValueError(f"out={out} is a folder; expected a file name such as {out / 'demos.hdf5'}")
     if out.suffix.lower() not in HDF5_SUFFIXES:
         raise ValueError(f"out={out}: expected an HDF5 file name ending in {' or '.join(HDF5_SUFFIXES)}")
-    folder = next(p for p in (out.absolute().parent, *out.absolute().parents) if p.exists())
-    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
-        raise ValueError(f"out={out}: cannot write into {folder}")
+    check_writable_folder(out.absolute().parent, f"out={out}")
 
 
 def generate_file(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateResult]:

@@ -3,8 +3,10 @@
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..run_folder import CONFIG_FILE
 from .discover import discover
-from .evaluations import Evaluation
+from .evaluations import EPISODES, Evaluation
+from .grid import GRID_CSV
 from .figures import METRICS, learning_curves
 from .html import page
 from .runs import Run, Skipped
@@ -25,6 +27,9 @@ def write_report(dirs: list[Path], out: Path) -> Report:
     """Read every run folder and dexrl-eval folder under dirs; write the report into out."""
     dirs, out = [Path(d) for d in dirs], Path(out)
     runs, evaluations, skipped = discover(dirs)
+    if not (runs or evaluations or skipped):  # a mistyped folder: an empty report would look like success
+        raise ValueError(f"no run folders (with {CONFIG_FILE}) or dexrl-eval folders (with {EPISODES} or "
+                         f"{GRID_CSV}) in {', '.join(map(str, dirs))}")
     out.mkdir(parents=True, exist_ok=True)
     rows = table_rows(runs)
     (out / TABLE_MD).write_text(to_markdown(rows))
