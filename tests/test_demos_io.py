@@ -530,6 +530,16 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
             generate_file(bad, tmp_path / "unused")
 
 
+def test_replay_from_python_refuses_a_skip_the_cli_refuses():
+    """Recorded and replayed returns would be summed over different steps: refused before any replay."""
+    demos = [{"actions": np.zeros((length, 28)), "rewards": np.zeros(length)} for length in (30, 20)]
+    for skip, message in ((-5, r"skip must be >= 0 \(leading steps left out of both returns\), got -5"),
+                          (True, r"skip must be >= 0 .*, got True"),
+                          (20, r"skip must be below the shortest demo's length, 20, got 20")):
+        with pytest.raises(ValueError, match=message):
+            replay_demos("door", demos, skip=skip)
+
+
 def test_replay_cli_names_a_missing_dataset(tmp_path):
     env = {**os.environ, "DEXRL_DATA_DIR": str(tmp_path / "data"), "MINARI_DATASETS_PATH": str(tmp_path / "m"),
            "HOME": str(tmp_path)}

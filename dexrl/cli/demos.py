@@ -39,8 +39,6 @@ def _replay(cfg) -> None:
                        *thread_checks(config)])
     config.task.check()
     demos = load_demos(config.path, config.task.name)
-    shortest = min(len(d["actions"]) for d in demos)
-    refuse_bad_values([(config.skip < shortest, "skip", f"below the shortest demo's length, {shortest}", config.skip)])
     result = replay_demos(config.task.name, demos, skip=config.skip, source=config.path, threads=config.threads,
                           mass_scale=config.task.mass_scale, size_scale=config.task.size_scale)
     print(f"{'demo':>4} {'recorded':>10} {'replayed':>10} {'ratio':>7} {'goal_steps':>10} {'success':>7}")

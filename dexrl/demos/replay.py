@@ -76,6 +76,11 @@ def replay_demos(task: str, demos: list[dict], skip: int = 0, source: str = "the
     """Every demo's shaped return replayed (see replay_actions) against its recorded one, both summed from
     step `skip` on."""
     lengths = np.array([len(d["actions"]) for d in demos])
+    is_int = isinstance(skip, (int, np.integer)) and not isinstance(skip, bool)
+    if not (is_int and skip >= 0):
+        raise ValueError(f"skip must be >= 0 (leading steps left out of both returns), got {skip!r}")
+    if len(lengths) and skip >= lengths.min():
+        raise ValueError(f"skip must be below the shortest demo's length, {lengths.min()}, got {skip!r}")
     replay = replay_actions(task, demos, "shaped", source, **env_options)["next"]
     steps = np.arange(replay.shape[1])[None]
     within = steps < lengths[:, None]
