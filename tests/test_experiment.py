@@ -124,6 +124,8 @@ def test_bad_config_is_refused_at_start(tmp_path):
                                                        "reads it)"),
     ("eval", ["policy=x", "+episode=5"], "unknown key episode (did you mean episodes?)"),
     ("demos_generate", ["policy=x", "+task.mass=2"], "unknown key task.mass (did you mean task.mass_scale?)"),
+    ("config", ["+eval.episode=5"], "unknown key eval.episode (did you mean eval.episodes?)"),  # not the section
+    ("eval", ["policy=x", "+grid.foo=2"], "unknown key grid.foo: not a setting"),  # nothing close: no section named
 ])
 def test_keys_added_with_plus_that_no_setting_reads_are_refused(config_name, overrides, message):
     """+key=value is Hydra's advice for a key it does not know (algo.stepsize): the key would be dropped unread."""

@@ -72,8 +72,9 @@ def _with_closest(key: str, keys: list[str]) -> str:
 
 
 def _keys(tree: dict, prefix: str = "") -> list[str]:
+    """The dotted names of tree's values, not of its sections: a key given where none is known is one of them."""
     return [k for key, value in tree.items()
-            for k in ([f"{prefix}{key}"] + (_keys(value, f"{prefix}{key}.") if isinstance(value, dict) else []))]
+            for k in (_keys(value, f"{prefix}{key}.") if isinstance(value, dict) and value else [f"{prefix}{key}"])]
 
 
 @dataclass
