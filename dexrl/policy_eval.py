@@ -14,6 +14,7 @@ from .config import EvalConfig, fixed_scale, one_of, refuse_bad_values, seed_che
 from .envs import REWARDS, check_scales, make_env
 from .evaluation import MAX_EVAL_ENVS, eval_num_envs, evaluate
 from .policies import load_task_policy, policy_actor
+from .policies.io import policy_file
 from .report.grid import write_grid
 from .robustness import robustness_grid
 from .video import frame_checks, record_episodes
@@ -72,7 +73,8 @@ def run_eval(cfg: EvalConfig, out_dir: Path, actor=None) -> dict:
     stats = evaluate(env, actor, cfg.episodes, stochastic=cfg.stochastic)
     result = {"task": cfg.task.name, "reward": cfg.reward.type, "mass_scale": cfg.task.mass_scale,
               "size_scale": cfg.task.size_scale,
-              "policy": str(cfg.policy), "episodes": cfg.episodes, "seed": cfg.seed,
+              "policy": str(cfg.policy), "policy_file": str(policy_file(cfg.policy)), "episodes": cfg.episodes,
+              "seed": cfg.seed, "num_envs": num_envs, "stochastic": cfg.stochastic,
               "success_rate": stats.success_rate, "mean_return": stats.mean_return,
               "per_episode": stats.as_records()}
     out_dir.mkdir(parents=True, exist_ok=True)

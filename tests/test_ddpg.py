@@ -397,11 +397,14 @@ def test_two_iterations_end_to_end_and_the_policy_evaluates(tmp_path, algo, rewa
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="is a folder without policy.pt or checkpoints/iter_"):
         load_policy(tmp_path / "empty", 39, 28)
-    result = run_eval(EvalConfig(task=TaskConfig("door"), policy=str(run / "policy.pt"), episodes=2, threads=1),
-                      tmp_path / "eval")
+    result = run_eval(EvalConfig(task=TaskConfig("door"), policy=str(run), episodes=2, threads=1), tmp_path / "eval")
     episodes = result["per_episode"]
     assert result["episodes"] == len(episodes) == 2 and all(e["length"] == 200 for e in episodes)
     assert result["success_rate"] == sum(e["success"] for e in episodes) / 2
+    # what fixes the episodes, and which file the run folder stood for, are in episodes.json
+    saved = json.loads((tmp_path / "eval" / "episodes.json").read_text())
+    assert (saved["policy"], saved["policy_file"]) == (str(run), str(run / "policy.pt"))
+    assert (saved["seed"], saved["num_envs"], saved["stochastic"]) == (0, 2, False)
 
 
 def test_collection_and_learning_alternate_round_by_round(tmp_path):

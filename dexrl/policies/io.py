@@ -93,8 +93,14 @@ def save_policy(net: Policy, path) -> None:
     torch.save(policy_record(net), path)
 
 
+def policy_file(path) -> Path:
+    """The file a policy path stands for: itself, or for a dexrl run folder its policy.pt, unless a checkpoint
+    is newer (the run resumed for more iterations since): the latest."""
+    path = Path(path)
+    return _run_folder_policy(path) if path.is_dir() else path
+
+
 def _run_folder_policy(run_dir: Path) -> Path:
-    """policy.pt, unless a checkpoint is newer (the run resumed for more iterations since): the latest."""
     final = run_dir / POLICY_FILE
     found = [p for p in (final, latest_checkpoint(run_dir / CHECKPOINT_DIR)) if p is not None and p.is_file()]
     if found:
@@ -117,9 +123,7 @@ def load_task_policy(path, task: str) -> Policy:
 def load_policy(path, obs_dim: int | None = None, act_dim: int | None = None) -> Policy:
     """A dexrl policy file, a dexrl run checkpoint (its policy) or an mjrl policy pickle; a run folder
     stands for its policy.pt (written at the end), or its latest checkpoint if that is newer or alone."""
-    path = Path(path)
-    if path.is_dir():
-        path = _run_folder_policy(path)
+    path = policy_file(path)
     if not path.is_file():
         raise FileNotFoundError(f"policy file {path} does not exist")
     if not zipfile.is_zipfile(path):

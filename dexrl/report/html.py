@@ -94,7 +94,8 @@ def _run_row(run: Run) -> list[str]:
 def _evaluation(ev: Evaluation) -> str:
     parts = [f"<h3><code>{escape(str(ev.path))}</code></h3>"]
     if ev.result:
-        keys = ("task", "policy", "episodes", "mass_scale", "size_scale", "success_rate", "reward", "mean_return")
+        keys = ("task", "policy", "episodes", "stochastic", "mass_scale", "size_scale", "success_rate", "reward",
+                "mean_return")
         parts.append(_table(list(keys), [[escape(str(ev.result.get(k, "–"))) for k in keys]]))
     if ev.heatmap is not None:
         parts.append(_image(ev.heatmap, "robustness heatmap"))
