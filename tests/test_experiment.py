@@ -107,9 +107,9 @@ def test_bad_config_is_refused_at_start(tmp_path):
     assert negative.returncode == 2 and "dexrl: error: algo.step_size must be > 0 and finite, got -1.0" in negative.stderr
     task = run_cli("task=drawer", out)
     assert task.returncode != 0 and "Could not find 'task/drawer'" in task.stderr  # Hydra's, with the valid ones
-    schema = run_cli("algo=ddpg_schema", out)
-    assert schema.returncode == 2 and ("dexrl: error: algo=ddpg_schema is the schema the algo configs build on, not "
-                                       "an algorithm; valid algos: bc, bc_rl, dapg, dapg_released") in schema.stderr
+    schema = run_cli("algo=ddpg_schema", out)  # the schemas are not in the algo group: Hydra lists the algorithms
+    assert schema.returncode != 0 and "Could not find 'algo/ddpg_schema'" in schema.stderr
+    assert "\tbc\n\tbc_rl\n\tdapg\n\tdapg_released\n\tdapg_tuned\n\tddpg\n\tddpgfd\n\tnpg\n" in schema.stderr
     missing = run_cli("demos.path=/nowhere/demos.pickle", out)
     assert missing.returncode == 2 and "demo file /nowhere/demos.pickle does not exist" in missing.stderr
     assert not (tmp_path / "run" / "checkpoints").exists()

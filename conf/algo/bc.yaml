@@ -1,6 +1,6 @@
 # behaviour cloning alone (paper eq. 5), evaluated with the mean policy
 defaults:
-  - policy_gradient_schema
+  - /schema/algo/policy_gradient@_here_
   - _self_
 name: bc
 rl: false

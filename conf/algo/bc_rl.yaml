@@ -1,6 +1,6 @@
 # "BC + RL": NPG after BC pretraining, no demo term (lam0 = 0)
 defaults:
-  - policy_gradient_schema
+  - /schema/algo/policy_gradient@_here_
   - _self_
 name: bc_rl
 bc_epochs: 5

@@ -1,6 +1,6 @@
 # DAPG (paper VI-B): BC pretraining, then NPG on the augmented gradient of eq. 6
 defaults:
-  - policy_gradient_schema
+  - /schema/algo/policy_gradient@_here_
   - _self_
 name: dapg
 bc_epochs: 5

@@ -3,7 +3,7 @@
 # The normalized step is 0.2, not the released config's 0.05: the step that gets door's median N
 # over seeds 0-2 to the paper's 42 here (44 over eight seeds; 0.1: 69; docs/results.md). The step rule is the same eq. 4 as the paper's.
 defaults:
-  - policy_gradient_schema
+  - /schema/algo/policy_gradient@_here_
   - _self_
 name: dapg_released
 bc_epochs: 5

@@ -5,7 +5,7 @@
 # to sigma * sqrt(delta), so the narrower clone takes a larger delta (0.5, against dapg_released's 0.2).
 # Tuned on door only.
 defaults:
-  - policy_gradient_schema
+  - /schema/algo/policy_gradient@_here_
   - _self_
 name: dapg_tuned
 bc_epochs: 30

@@ -1,6 +1,6 @@
 # DDPG (Lillicrap et al. 2016), the paper's off-policy baseline (run with the shaped reward)
 defaults:
-  - ddpg_schema
+  - /schema/algo/ddpg@_here_
   - _self_
 name: ddpg
 hidden_sizes: [400, 300]

@@ -1,6 +1,6 @@
 # NPG from scratch (paper eqs. 2-4)
 defaults:
-  - policy_gradient_schema
+  - /schema/algo/policy_gradient@_here_
   - _self_
 name: npg
 bc_epochs: 0

@@ -88,8 +88,8 @@ def register_configs() -> None:
     """The dataclass schemas that conf/'s YAML files name in their defaults lists."""
     cs = ConfigStore.instance()
     cs.store(name="experiment_schema", node=RunSchema)
-    cs.store(group="algo", name="policy_gradient_schema", node=PolicyGradientConfig)
-    cs.store(group="algo", name="ddpg_schema", node=DDPGConfig)
+    cs.store(group="schema/algo", name="policy_gradient", node=PolicyGradientConfig)
+    cs.store(group="schema/algo", name="ddpg", node=DDPGConfig)
     cs.store(name="eval_schema", node=EvalConfig)
     cs.store(name="replay_schema", node=ReplayConfig)
     cs.store(name="generate_schema", node=GenerateConfig)

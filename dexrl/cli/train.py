@@ -37,11 +37,6 @@ def log_warnings() -> None:
 @friendly_errors("dexrl")
 def _main(cfg) -> dict:
     log_warnings()
-    algo = HydraConfig.get().runtime.choices.get("algo", "")
-    if algo.endswith("_schema"):  # registered in the algo group for the YAML files' defaults lists
-        options = sorted(p.stem for p in (Path(CONF_DIR) / "algo").glob("*.yaml"))
-        raise ValueError(f"algo={algo} is the schema the algo configs build on, not an algorithm; "
-                         f"valid algos: {', '.join(options)}")
     config: ExperimentConfig = typed_config(cfg)
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
