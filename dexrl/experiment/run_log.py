@@ -1,9 +1,10 @@
 """Metrics of a run: CSV (torchrl's CSVLogger) and an offline W&B run, both flushed as they go.
 
 On resume, CSV rows written after the checkpoint being resumed are dropped, so
-the files read as if the run had never stopped; the W&B run continues under its
-id, and W&B ignores the rows logged again for steps it already has (a resume
-redoes them exactly, so they are the same but for timings). On a fresh start,
+the files read as if the run had never stopped. The W&B run continues under its
+id; W&B's history cannot be cut, so the iterations redone after the checkpoint
+are logged to it again (the same numbers, a resume being exact, but for
+timings), and W&B drops rows logged for a step below its current one. On a fresh start,
 an earlier attempt that was cut off before its first checkpoint leaves nothing
 behind: its CSV rows and its W&B run are removed, since its work is redone.
 """
