@@ -418,7 +418,7 @@ def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):
                               str(tmp_path / "a_file" / "report")], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert blocked.returncode == 2 and "Traceback" not in blocked.stderr
     assert (f"dexrl-report: error: --out {tmp_path}/a_file/report: {tmp_path}/a_file is a file, not a folder to "
-            "write the report into") in blocked.stderr
+            "write into") in blocked.stderr
     unwritable = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", "/sys/report"],
                                 cwd=REPO, capture_output=True, text=True, timeout=300)
     assert unwritable.returncode == 2 and "Traceback" not in unwritable.stderr

@@ -28,10 +28,7 @@ def main(argv=None) -> None:
 
 @friendly_errors("dexrl-report")
 def _report(dirs: list[Path], out: Path) -> None:
-    blocked = next((p for p in (out, *out.parents) if p.exists() and not p.is_dir()), None)
-    if blocked is not None:  # before the runs are read
-        raise ValueError(f"--out {out}: {blocked} is a file, not a folder to write the report into")
-    check_writable_folder(out, f"--out {out}")
+    check_writable_folder(out, f"--out {out}")  # before the runs are read
     report = write_report(dirs, out)
     print(f"{len(report.runs)} runs ({run_counts(report.runs)}), "
           f"{len(report.skipped)} skipped, {len(report.evaluations)} evaluations")
