@@ -10,8 +10,8 @@ a SIGUSR2 right after a SIGTERM, a preemption as submitit models it, requeues at
 the kill is unknown), and so does the first if the iteration has not ended GRACE_S after it (submitit's
 warning comes 120 s before the time limit: its requeue must still happen). A signal noted as the run ends,
 with no safe point left, is sent again once the earlier handlers are back.
-Signals ignored on purpose (SIG_IGN, e.g. by `trap '' TERM` in the shell that started the run) stay ignored; outside the main thread nothing
-changes (Python delivers signals there only).
+Signals ignored on purpose (SIG_IGN, e.g. by `trap '' TERM` in the shell that started the run) stay
+ignored; outside the main thread nothing changes (Python delivers signals there only).
 """
 
 import logging

@@ -12,8 +12,8 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential
 from dexrl.policies.gaussian_mlp import GaussianMLP, make_actor
 
-from .policy_loss import PolicyLoss
 from ..skipped_update import SkippedUpdate
+from .policy_loss import PolicyLoss
 
 __all__ = ["BCLoss", "behaviour_cloning", "set_normalisation_from_demos"]
 
