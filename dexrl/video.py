@@ -28,10 +28,10 @@ def _check_backend() -> None:
     module = getattr(backend, "__module__", "")
     if backend is None or not module.startswith(("mujoco.egl", "mujoco.osmesa", "mujoco.glfw", "mujoco.cgl")):
         raise ValueError("MuJoCo has no OpenGL backend for rendering: set MUJOCO_GL=egl (or osmesa) before "
-                           "importing mujoco")
+                         "importing mujoco")
     if module.startswith("mujoco.glfw") and not os.environ.get("DISPLAY"):
         raise ValueError("MuJoCo renders with glfw, which needs a display: set MUJOCO_GL=egl (or osmesa) before "
-                           "importing mujoco (the dexrl CLI does)")
+                         "importing mujoco (the dexrl CLI does)")
 
 
 def caption(frame: np.ndarray, step: int, horizon: int, success: bool) -> np.ndarray:

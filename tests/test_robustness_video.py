@@ -160,3 +160,10 @@ def test_rendering_without_a_headless_backend_says_what_to_set(tmp_path):
             f"record_episodes(make_env('door'), make_actor(GaussianMLP(39, 28, [8])), Path({str(tmp_path)!r}))")
     p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode != 0 and "set MUJOCO_GL=egl (or osmesa) before importing mujoco" in p.stderr
+    policy = tmp_path / "policy.pt"  # dexrl-eval video=true with a backend that cannot render here: one line
+    save_policy(GaussianMLP(39, 28, [8]), policy)
+    cli = subprocess.run([sys.executable, "-m", "dexrl.cli.eval", "task=door", f"policy={policy}", "video=true",
+                          "episodes=1", f"hydra.run.dir={tmp_path / 'eval'}"], cwd=REPO, capture_output=True,
+                         text=True, timeout=300, env={**env, "MUJOCO_GL": "glfw"})
+    assert cli.returncode == 2 and "Traceback" not in cli.stderr
+    assert "dexrl-eval: error: MuJoCo renders with glfw, which needs a display: set MUJOCO_GL=egl" in cli.stderr

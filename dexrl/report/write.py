@@ -6,8 +6,8 @@ from pathlib import Path
 from ..run_folder import CONFIG_FILE
 from .discover import discover
 from .evaluations import EPISODES, Evaluation
-from .grid import GRID_CSV
 from .figures import METRICS, learning_curves
+from .grid import GRID_CSV
 from .html import page
 from .runs import Run, Skipped
 from .table import table_rows, to_csv, to_markdown
