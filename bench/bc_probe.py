@@ -15,6 +15,7 @@ with a non-zero sparse return: can wider exploration give the RL term a signal?
 """
 
 import argparse
+import os
 
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from dexrl.evaluation import evaluate
 from dexrl.losses import behaviour_cloning, set_normalisation_from_demos
 from dexrl.policies import GaussianMLP, make_actor
 
-DEMOS = Path(__file__).resolve().parents[2] / "shared/demos/hand_dapg/door-v0_demos.pickle"
+DEMOS = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared")) / "demos/hand_dapg/door-v0_demos.pickle"
 
 
 def main() -> None:

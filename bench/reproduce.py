@@ -82,7 +82,7 @@ def expert_demos(task: str, out: Path, experts: Path, episodes: int) -> Path:
             sys.exit(f"reproduce: error: the released {task} expert {policy} is missing, so its demos "
                      f"cannot be made: set DEXRL_SHARED or --experts, or put demos at {path}")
         run(["-m", "dexrl.cli.demos", "generate", f"task={task}", f"policy={policy}", f"episodes={episodes}",
-             "noise=0.1", "max_attempts=500", f"out={path}"])
+             "noise=0.1", "max_attempts=500", f"out={path}", f"hydra.run.dir={path.parent / (task + '-generate')}"])
     return path
 
 

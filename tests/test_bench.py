@@ -30,7 +30,7 @@ def test_reproduce_makes_the_expert_demos_then_trains_on_them(monkeypatch, capsy
     monkeypatch.syspath_prepend(str(BENCH))
     import reproduce
 
-    tiny = ["trajectories_per_iter=2", "num_envs=2", "eval.episodes=2", "threads=1", "progress=false"]
+    tiny = ["trajectories_per_iter=2", "num_envs=2", "eval.episodes=2", "threads=1", "progress=false", "wandb=false"]
     reproduce.main(["hammer-dapg-sparse", "--seeds", "0", "--iterations", "1", "--out", str(tmp_path),
                     "--demo-episodes", "2", "--", *tiny])
     demos = tmp_path / "demos" / "hammer-expert-v0.hdf5"
@@ -39,7 +39,12 @@ def test_reproduce_makes_the_expert_demos_then_trains_on_them(monkeypatch, capsy
     assert config["demos"]["path"] == str(demos) and config["iterations"] == 1
     assert json.loads((run / "summary.json").read_text())["iterations"] == 1
     out = capsys.readouterr().out
-    assert f"out={demos}" in out and out.strip().splitlines()[-1].startswith("| dapg | sparse | expert | 0 |")
+    row = [cell.strip() for cell in out.strip().splitlines()[-1].strip("|").split("|")]
+    assert f"out={demos}" in out and row[:4] == ["dapg", "sparse", "expert", "0"]
+    summary = json.loads((run / "summary.json").read_text())
+    assert row[7] == f"{summary['env_steps']:,}" == "400"  # 2 episodes of 200 steps; and the rates real ones
+    assert float(row[9]) > 0 and float(row[10]) == pytest.approx(summary["env_steps"] / summary["wall_time_s"], abs=1)
+    assert (tmp_path / "demos" / "hammer-generate" / ".hydra").is_dir()  # dexrl-demos' own folder: not in the repo
     assert len(load_demos(demos, "hammer")) == 2
 
 

@@ -23,7 +23,8 @@ def test_door_demos():
     demos = load_hand_dapg_demos(DOOR_DEMOS)
     assert len(demos) == 25
     assert [len(d["observations"]) for d in demos] == DOOR_LENGTHS
-    assert sum(DOOR_LENGTHS) == 6729
+    lengths = [len(d["actions"]) for d in demos]  # SOURCE.md: 6,729 steps in total, min 223, max 300
+    assert (sum(lengths), min(lengths), max(lengths)) == (6729, 223, 300)
     for d in demos:
         t = len(d["observations"])
         assert d["observations"].shape == (t, 39) and d["observations"].dtype == np.float64

@@ -6,6 +6,7 @@ import threading
 import time
 
 import pytest
+from shared_data import needs_shared
 from test_experiment import TINY, composed
 
 from dexrl.experiment import Experiment, RunStopped
@@ -140,6 +141,7 @@ def run_cut_by(tmp_path, signum, at_iteration, *overrides):
     return run
 
 
+@needs_shared
 def test_a_run_told_to_stop_checkpoints_its_iteration_and_resumes_from_it(tmp_path, monkeypatch):
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     cut = run_cut_by(tmp_path, signal.SIGTERM, 2, "wandb=true")
@@ -163,6 +165,7 @@ def test_a_run_told_to_stop_checkpoints_its_iteration_and_resumes_from_it(tmp_pa
     assert [int(r.split(",")[0]) for r in rows] == [1, 2, 3, 4]  # each iteration logged once
 
 
+@needs_shared
 def test_submitits_requeue_handler_runs_after_the_checkpoint_of_the_iteration(tmp_path, monkeypatch):
     """submitit handles SIGUSR2 by requeueing the job and exiting: dexrl lets it, once the iteration is saved."""
     saved_when_called = []

@@ -41,7 +41,7 @@ def test_threads_per_job_shares_the_cores(monkeypatch):
 
 
 @pytest.mark.parametrize("launcher,target,threads", [
-    ("parallel", "hydra_joblib_launcher.joblib_launcher.JoblibLauncher", str(threads_per_job(-1))),
+    ("parallel", "hydra_joblib_launcher.joblib_launcher.JoblibLauncher", "1"),  # n_jobs -1: a job per core
     ("slurm", "hydra_submitit_launcher.submitit_launcher.SlurmLauncher", "4"),
     ("local", "hydra_submitit_launcher.submitit_launcher.LocalLauncher", "1"),
 ])
@@ -119,7 +119,7 @@ def test_joblib_sweep_keeps_the_others_results_when_a_job_fails_and_a_rerun_skip
     done = [tmp_path / "door-npg-shaped" / f"seed{k}" for k in (0, 1)]
     summaries = [json.loads((d / "summary.json").read_text()) for d in done]
     assert [(s["iterations"], s["env_steps"]) for s in summaries] == [(1, 2 * 200)] * 2
-    assert all(json.loads((d / "config.json").read_text())["threads"] == threads_per_job(-1) for d in done)
+    assert all(json.loads((d / "config.json").read_text())["threads"] == 1 for d in done)  # a job per core
     for k in (0, 1):
         failed = tmp_path / "door-dapg-shaped" / f"seed{k}"
         assert (failed / "error.txt").read_text().startswith("demo file /nowhere/demos.pickle does not exist; make some")
@@ -165,7 +165,9 @@ def test_a_submitit_job_warned_of_preemption_checkpoints_its_iteration_and_is_re
     deadline = time.time() + 300
     while not (run / "checkpoints" / "iter_000000.pt").exists() and time.time() < deadline:
         time.sleep(0.05)
+    assert (run / "checkpoints" / "iter_000000.pt").exists(), "the job wrote no checkpoint in 300 s"
     job = subprocess.run(["pgrep", "-f", f"submitit.core._submit {tmp_path}"], capture_output=True, text=True)
+    assert job.stdout.split(), "the job's process ended before it could be warned"
     os.kill(int(job.stdout.split()[0]), signal.SIGUSR2)
     stderr = sweeping.communicate(timeout=300)[1]
     assert sweeping.returncode == 0, stderr
