@@ -7,9 +7,8 @@ from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
+from composing import composed
 from hydra.errors import ConfigCompositionException
-from omegaconf import OmegaConf
 from shared_data import DOOR_DEMOS, needs_shared
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -21,7 +20,6 @@ from dexrl.baselines.critic import QCritic
 from dexrl.baselines.ddpg import exploration
 from dexrl.baselines.replay import TorchPrioritizedSampler
 from dexrl.baselines.segment_tree import MinTree, SumTree
-from dexrl.cli._hydra import CONF_DIR, register_configs
 from dexrl.policy_eval import run_eval
 from dexrl.config import DDPGConfig, EvalConfig, TaskConfig
 from dexrl.demos import load_demos, save_demos
@@ -34,12 +32,6 @@ from dexrl.skipped_update import SkippedUpdate
 TINY = ["iterations=2", "trajectories_per_iter=4", "num_envs=4", "eval.episodes=2", "eval.every=1", "wandb=false",
         "progress=false", "threads=1", f"demos.path={DOOR_DEMOS}", "algo.hidden_sizes=[16,16]",
         "algo.batch_size=16", "algo.buffer_size=1000", "algo.update_to_data=0.02"]
-
-
-def composed(*overrides):
-    register_configs()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return OmegaConf.to_object(compose(config_name="config", overrides=list(overrides)))
 
 
 # ---------------------------------------------------------------- configs

@@ -16,8 +16,8 @@ from pathlib import Path
 import mujoco
 import pytest
 import torch
+from composing import composed
 from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 from shared_data import DOOR_DEMOS, needs_shared
 from terminal import as_from_a_terminal
 
@@ -35,13 +35,6 @@ from dexrl.run_folder import latest_checkpoint
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["trajectories_per_iter=4", "num_envs=4", "eval.episodes=2", "eval.every=1", "wandb=false",
         "progress=false", "threads=1", f"demos.path={DOOR_DEMOS}", "algo.bc_epochs=1"]
-
-
-def composed(*overrides) -> ExperimentConfig:
-    register_configs()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=list(overrides))
-    return OmegaConf.to_object(cfg)
 
 
 @pytest.mark.parametrize("task", ["relocate", "pen", "door", "hammer"])

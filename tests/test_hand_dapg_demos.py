@@ -10,7 +10,7 @@ import pytest
 
 from dexrl.demos.hand_dapg import load_hand_dapg_demos
 from dexrl.policies.mjrl import load_mjrl_policy
-from shared_data import DOOR_DEMOS, HAND_DAPG, needs_shared
+from shared_data import DOOR_DEMOS, expert, needs_shared
 
 
 # From SOURCE.md.
@@ -40,7 +40,7 @@ def test_door_demos():
 
 
 # each restricted-unpickler loader with a real file of its kind
-LOADERS = [(load_hand_dapg_demos, DOOR_DEMOS), (load_mjrl_policy, HAND_DAPG / "policies" / "door-v0.pickle")]
+LOADERS = [(load_hand_dapg_demos, DOOR_DEMOS), (load_mjrl_policy, expert("door"))]
 
 
 @pytest.mark.parametrize("loader,_", LOADERS)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import pickle
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ from dexrl.demos.hand_dapg import load_hand_dapg_demos
 from dexrl.policies import load_policy, load_task_policy, policy_record, save_policy
 from dexrl.policies.gaussian_mlp import GaussianMLP, make_actor
 from dexrl.policies.mjrl import load_mjrl_policy, read_mjrl_policy_arrays
-from shared_data import HAND_DAPG, needs_shared
+from shared_data import DOOR_DEMOS, expert, needs_shared
 
 
 # SOURCE.md's table: layer sizes and parameter count d (weights + biases + log_std).
@@ -27,10 +26,6 @@ POLICIES = {
     "pen": ((45, 64, 64, 24), 8688),
     "relocate": ((39, 32, 32, 30), 3356),
 }
-
-
-def policy_path(task: str) -> Path:
-    return HAND_DAPG / "policies" / f"{task}-v0.pickle"
 
 
 # ---------------------------------------------------------------- GaussianMLP
@@ -108,7 +103,7 @@ def test_make_actor_samples_and_deterministic_mode():
 @pytest.mark.parametrize("task", sorted(POLICIES))
 def test_released_policy_loads(task):
     sizes, d = POLICIES[task]
-    net = load_mjrl_policy(policy_path(task), obs_dim=sizes[0], act_dim=sizes[-1])
+    net = load_mjrl_policy(expert(task), obs_dim=sizes[0], act_dim=sizes[-1])
     assert (net.obs_dim, *net.hidden_sizes, net.act_dim) == sizes
     assert [l.in_features for l in net.layers] + [net.act_dim] == list(sizes)
     assert sum(p.numel() for p in net.parameters()) == d
@@ -122,8 +117,8 @@ def test_released_policy_loads(task):
 @needs_shared
 @pytest.mark.parametrize("task", sorted(POLICIES))
 def test_forward_matches_numpy_formula(task):
-    a = read_mjrl_policy_arrays(policy_path(task))
-    net = load_mjrl_policy(policy_path(task))
+    a = read_mjrl_policy_arrays(expert(task))
+    net = load_mjrl_policy(expert(task))
     rng = np.random.default_rng(0)
     obs = a.in_shift + a.in_scale * rng.standard_normal((16, a.obs_dim))  # typical inputs
     h = (obs - a.in_shift) / (a.in_scale + 1e-8)
@@ -137,9 +132,9 @@ def test_forward_matches_numpy_formula(task):
 
 @needs_shared
 def test_door_in_shift_is_demo_mean():
-    demos = load_hand_dapg_demos(HAND_DAPG / "door-v0_demos.pickle")
+    demos = load_hand_dapg_demos(DOOR_DEMOS)
     obs = np.concatenate([d["observations"] for d in demos])
-    net = load_mjrl_policy(policy_path("door"))
+    net = load_mjrl_policy(expert("door"))
     assert np.allclose(net.in_shift.numpy(), obs.mean(axis=0), rtol=1e-6, atol=1e-6)
 
 
@@ -161,9 +156,9 @@ def test_policy_loader_getattr_only_on_variable_functions(tmp_path):
 @needs_shared
 def test_wrong_obs_and_act_dim():
     with pytest.raises(ValueError, match=r"door-v0\.pickle.*observations of size 39.*gives 45"):
-        load_mjrl_policy(policy_path("door"), obs_dim=45)
+        load_mjrl_policy(expert("door"), obs_dim=45)
     with pytest.raises(ValueError, match=r"actions of size 28.*expects 24"):
-        load_mjrl_policy(policy_path("door"), obs_dim=39, act_dim=24)
+        load_mjrl_policy(expert("door"), obs_dim=39, act_dim=24)
 
 
 def test_a_dexrl_policy_file_with_missing_or_misfit_parts_is_refused_by_name(tmp_path):

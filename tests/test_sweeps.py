@@ -11,10 +11,9 @@ import time
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
+from composing import composed, hydra_config
 
-from dexrl.cli._hydra import CONF_DIR, register_configs, threads_per_job
+from dexrl.cli._hydra import threads_per_job
 import dexrl.experiment.experiment as experiment_module
 from dexrl.experiment import Experiment, RunRefused
 
@@ -22,12 +21,6 @@ REPO = Path(__file__).resolve().parents[1]
 BUDGET = ["iterations=1", "trajectories_per_iter=2", "num_envs=2", "eval.episodes=2", "eval.every=1", "wandb=false",
           "progress=false"]
 TINY = ["task=door", "algo=npg", *BUDGET]
-
-
-def composed(*overrides, hydra=False):
-    register_configs()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides), return_hydra_config=hydra)
 
 
 def sweep(*args, sweep_dir):
@@ -46,7 +39,7 @@ def test_threads_per_job_shares_the_cores(monkeypatch):
     ("local", "hydra_submitit_launcher.submitit_launcher.LocalLauncher", "1"),
 ])
 def test_launcher_configs_compose(launcher, target, threads):
-    cfg = composed(f"hydra/launcher={launcher}", hydra=True)
+    cfg = hydra_config(f"hydra/launcher={launcher}", hydra=True)
     assert cfg.hydra.launcher._target_ == f"hydra_plugins.{target}"
     assert cfg.hydra.job.env_set.DEXRL_THREADS == threads
     if launcher == "slurm":
@@ -55,21 +48,21 @@ def test_launcher_configs_compose(launcher, target, threads):
 
 def test_the_parallel_launcher_gives_each_job_its_share_of_the_cores(monkeypatch):
     monkeypatch.setattr("os.sched_getaffinity", lambda pid: set(range(8)))
-    shares = {n: composed("hydra/launcher=parallel", f"hydra.launcher.n_jobs={n}", hydra=True).hydra.job.env_set
+    shares = {n: hydra_config("hydra/launcher=parallel", f"hydra.launcher.n_jobs={n}", hydra=True).hydra.job.env_set
               for n in (2, 3, -1)}
     assert {n: env.DEXRL_THREADS for n, env in shares.items()} == {2: "4", 3: "2", -1: "1"}
 
 
 def test_threads_come_from_the_launchers_variable(monkeypatch):
     monkeypatch.delenv("DEXRL_THREADS", raising=False)  # as outside a sweep job
-    assert OmegaConf.to_object(composed()).threads == 0
+    assert composed().threads == 0
     monkeypatch.setenv("DEXRL_THREADS", "3")
-    assert OmegaConf.to_object(composed()).threads == 3
+    assert composed().threads == 3
 
 
 def test_resume_skips_a_finished_run_and_extends_a_shorter_one(tmp_path, monkeypatch):
     run = tmp_path / "run"
-    fresh = Experiment(OmegaConf.to_object(composed(*TINY, "threads=1")), run)
+    fresh = Experiment(composed(*TINY, "threads=1"), run)
     assert (run / "config.json").is_file()  # set up, not yet run: dexrl-report shows it in progress
     first = fresh.run()
     saved = (run / "summary.json").read_text()
@@ -79,20 +72,20 @@ def test_resume_skips_a_finished_run_and_extends_a_shorter_one(tmp_path, monkeyp
         raise AssertionError("an env was built: work was done")
 
     monkeypatch.setattr(experiment_module, "make_env", no_work)  # a finished run returns its summary, no env built
-    again = Experiment(OmegaConf.to_object(composed(*TINY, "threads=2", "resume=true")), run)
+    again = Experiment(composed(*TINY, "threads=2", "resume=true"), run)
     assert again.run() == first
     assert (run / "summary.json").read_text() == saved
     assert (run / "metrics" / "scalars" / "env_steps.csv").read_text() == metrics
     assert json.loads((run / "config.json").read_text())["threads"] == 1  # its record untouched
     monkeypatch.undo()
-    longer = Experiment(OmegaConf.to_object(composed(*TINY, "iterations=2", "resume=true")), run).run()
+    longer = Experiment(composed(*TINY, "iterations=2", "resume=true"), run).run()
     assert longer["iterations"] == 2 and longer["env_steps"] == 2 * 2 * 200
     monkeypatch.setattr(experiment_module, "make_env", no_work)  # refused before any env is built
     with pytest.raises(RunRefused, match="config differs from the saved one in: seed"):
-        Experiment(OmegaConf.to_object(composed(*TINY, "iterations=3", "resume=true", "seed=1")), run)
+        Experiment(composed(*TINY, "iterations=3", "resume=true", "seed=1"), run)
     with pytest.raises(ValueError, match="resume=true with iterations=1, but the run in .* is at iteration 2 "
                                          "already: ask for iterations >= 2"):
-        Experiment(OmegaConf.to_object(composed(*TINY, "iterations=1", "resume=true")), run)
+        Experiment(composed(*TINY, "iterations=1", "resume=true"), run)
 
 
 @pytest.mark.parametrize("overrides,folder", [
@@ -104,7 +97,7 @@ def test_resume_skips_a_finished_run_and_extends_a_shorter_one(tmp_path, monkeyp
     (["algo=ddpgfd", "demos=expert"], "door-ddpgfd-shaped-expertdemos/seed0"),
 ])
 def test_run_folders_keep_runs_on_different_demos_apart(overrides, folder):
-    cfg = composed(*overrides, hydra=True)
+    cfg = hydra_config(*overrides, hydra=True)
     assert cfg.hydra.run.dir == f"outputs/runs/{folder}"
     assert cfg.hydra.sweep.subdir == folder
 
@@ -142,7 +135,7 @@ def test_joblib_sweep_keeps_the_others_results_when_a_job_fails_and_a_rerun_skip
 
 
 def test_a_single_run_does_not_resume_by_default():
-    assert OmegaConf.to_object(composed()).resume is False
+    assert composed().resume is False
 
 
 def test_submitit_local_launcher_runs_a_job(tmp_path):
