@@ -29,7 +29,8 @@ from dexrl.evaluation import evaluate
 from dexrl.losses import behaviour_cloning, set_normalisation_from_demos
 from dexrl.policies import GaussianMLP, make_actor
 
-DEMOS = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared")) / "demos/hand_dapg/door-v0_demos.pickle"
+SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+DEMOS = SHARED / "demos/hand_dapg/door-v0_demos.pickle"
 
 
 def main() -> None:

@@ -23,7 +23,8 @@ from dexrl.policies import load_policy, make_actor
 
 V1 = {"door": "AdroitHandDoor-v1", "hammer": "AdroitHandHammer-v1", "pen": "AdroitHandPen-v1",
       "relocate": "AdroitHandRelocate-v1"}
-POLICIES = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared")) / "demos/hand_dapg/policies"
+SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+POLICIES = SHARED / "demos/hand_dapg/policies"
 
 
 def v1_success_rate(task: str, net, episodes: int) -> float:

@@ -97,7 +97,8 @@ def test_bad_config_is_refused_at_start(tmp_path):
     assert wrong_type.returncode != 0
     assert "Value 'big' of type 'str' could not be converted to Float" in wrong_type.stderr
     negative = run_cli("algo.step_size=-1", out)
-    assert negative.returncode == 2 and "dexrl: error: algo.step_size must be > 0 and finite, got -1.0" in negative.stderr
+    assert negative.returncode == 2
+    assert "dexrl: error: algo.step_size must be > 0 and finite, got -1.0" in negative.stderr
     task = run_cli("task=drawer", out)
     assert task.returncode != 0 and "Could not find 'task/drawer'" in task.stderr  # Hydra's, with the valid ones
     schema = run_cli("algo=ddpg_schema", out)  # the schemas are not in the algo group: Hydra lists the algorithms
