@@ -18,7 +18,7 @@ import pytest
 import torch
 from composing import composed
 from hydra import compose, initialize_config_dir
-from shared_data import DOOR_DEMOS, needs_shared
+from shared_data import DOOR_DEMOS, expert, needs_shared
 from terminal import as_from_a_terminal
 
 from dexrl._atomic import write_atomically, write_text_atomically
@@ -30,6 +30,7 @@ from dexrl.experiment import Experiment, ExperimentConfig
 from dexrl.experiment.checkpoint import load_checkpoint
 from dexrl.experiment.experiment import RunRefused, claim_run_folder, first_iteration_reaching, validate
 from dexrl.policies import load_policy
+from dexrl.policies.mjrl import load_mjrl_policy
 from dexrl.run_folder import latest_checkpoint
 
 REPO = Path(__file__).resolve().parents[1]
@@ -268,6 +269,19 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
     assert len(rows) == (3 if algo != "bc" else 1)  # iteration 0 (after BC) and every iteration
     if algo != "bc":
         assert (run / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().count("\n") == 2
+
+
+@needs_shared
+def test_a_policy_that_already_succeeds_reaches_90_percent_at_the_first_iteration(tmp_path):
+    """N end to end with a number to find: NPG started from the released door expert succeeds on its first
+    iteration's own episodes and on the evaluation after it, so both Ns are 1, from the logged rates."""
+    run = tmp_path / "run"
+    ex = Experiment(composed("algo=npg", "iterations=2", *TINY, "algo.bc_epochs=0"), run)
+    ex.agent.policy.load_state_dict(load_mjrl_policy(expert("door")).state_dict())
+    summary = ex.run()
+    assert (summary["iterations_to_90"], summary["iterations_to_90_eval"]) == (1, 1)
+    train = (run / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().split()
+    assert train[0] == "1,1.0"
 
 
 @needs_shared
