@@ -524,7 +524,7 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
     for out, expected in ((tmp_path / "mine", r"is a folder; expected a file name such as .*mine/demos\.hdf5"),
                           (tmp_path / "d.pickle", r"expected an HDF5 file name ending in \.hdf5 or \.h5"),
                           (tmp_path / "a_file" / "d.hdf5", r"a_file is a file, not a folder to write into$"),
-                          (Path("/sys/d.hdf5"), r"cannot write into /sys \(Permission denied\)$")):
+                          (Path("/sys/d.hdf5"), r"cannot write into /sys \((Permission denied|Operation not permitted)\)$")):
         bad = GenerateConfig(task=TaskConfig("hammer"), policy="/nowhere.pt", out=str(out))
         with pytest.raises(ValueError, match=rf"^out={re.escape(str(out))}.*{expected}"):
             generate_file(bad, tmp_path / "unused")

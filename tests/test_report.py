@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -422,8 +423,8 @@ def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):
     unwritable = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", "/sys/report"],
                                 cwd=REPO, capture_output=True, text=True, timeout=300)
     assert unwritable.returncode == 2 and "Traceback" not in unwritable.stderr
-    assert "dexrl-report: error: --out /sys/report: cannot write into /sys (Permission denied)" in \
-        unwritable.stderr
+    assert re.search(r"dexrl-report: error: --out /sys/report: cannot write into /sys \((Permission denied|"
+                     r"Operation not permitted)\)", unwritable.stderr)  # sysfs, even for root
     too_long = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", "/tmp/" + "x" * 300],
                               cwd=REPO, capture_output=True, text=True, timeout=300)  # the OS's own error, one line
     assert too_long.returncode == 2 and "Traceback" not in too_long.stderr
