@@ -191,6 +191,36 @@ def test_a_calls_later_rounds_start_the_same_episodes_whatever_the_policy():
     torch.testing.assert_close(noisy["observation"][:, 0], calm["observation"][:, 0], rtol=0, atol=0)
 
 
+def test_an_evaluations_episodes_do_not_follow_from_the_policy_evaluated_before():
+    """A training run evaluates every few iterations on one env: after a noisy policy that drops the pen
+    (one more reset each time) or a calm one that never does, the next evaluation starts the same episodes;
+    and where no episode ends early the generators end where the rounds themselves leave them."""
+    from torchrl.envs.utils import ExplorationType
+
+    from dexrl.collectors import EpisodeSampler
+    from dexrl.evaluation import evaluate
+    from dexrl.policies import GaussianMLP, make_actor
+
+    def second_evaluation(first_stochastic):
+        torch.manual_seed(0)
+        env = make_env("pen", 4, seed=3, threads=1)
+        actor = make_actor(GaussianMLP(env.task.obs_dim, env.task.act_dim))
+        first = evaluate(env, actor, 4, stochastic=first_stochastic)
+        start = env.reset()["observation"]  # (a reset draws as the next evaluation's first does)
+        return first, start
+
+    (noisy, after_noisy), (calm, after_calm) = second_evaluation(True), second_evaluation(False)
+    assert (noisy.lengths < 100).any() and (calm.lengths == 100).all()  # the noisy one dropped pens
+    torch.testing.assert_close(after_noisy, after_calm, rtol=0, atol=0)
+    door, rounds = make_env("door", 3, seed=7, threads=1), make_env("door", 3, seed=7, threads=1)
+    actor = make_actor(GaussianMLP(door.task.obs_dim, door.task.act_dim))
+    evaluate(door, actor, 6)
+    sampler = EpisodeSampler(rounds, actor, 6, exploration=ExplorationType.DETERMINISTIC)
+    sampler.sample()
+    sampler.shutdown()
+    assert door.rng_state() == rounds.rng_state()  # door ends no episode early: the rule changes nothing
+
+
 def test_an_episode_that_ends_early_is_scored_up_to_its_end_only():
     """Row 0 ends at step 2 (a dropped pen) and its masked successor at 4; row 1 runs to the horizon."""
     from tensordict import TensorDict
