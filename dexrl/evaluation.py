@@ -18,19 +18,14 @@ def eval_num_envs(episodes: int, num_envs: int = 0) -> int:
 def evaluate(env: AdroitEnv, actor, episodes: int, stochastic: bool = False) -> EpisodeStats:
     """Episode stats of `episodes` episodes of a TorchRL actor (its deterministic mode unless stochastic).
 
-    The env's generators end two reset draws per round on from where the evaluation started, as if no
-    episode had ended early: so that the episodes of the next evaluation on this env (a training run's
-    next one) follow from the seed and how many came before, not from how this policy's episodes ended
-    (a dropped pen redraws). Without early ends this is where the rounds leave them anyway.
+    The env's generators are left settled (EpisodeSampler): the episodes of the next evaluation on this env
+    (a training run's next one) follow from the seed and how many came before, not from how this policy's
+    episodes ended (a dropped pen redraws).
     """
     mode = ExplorationType.RANDOM if stochastic else ExplorationType.DETERMINISTIC
-    start = env.rng_state()
-    sampler = EpisodeSampler(env, actor, episodes, exploration=mode)
+    sampler = EpisodeSampler(env, actor, episodes, exploration=mode, settle=True)
     try:
         with torch.no_grad():
-            stats = episode_stats(sampler.sample())
+            return episode_stats(sampler.sample())
     finally:
         sampler.shutdown()
-    env.set_rng_state(start)
-    env.skip_reset_draws(2 * sampler.rounds)
-    return stats

@@ -14,8 +14,10 @@ episodes ended, each round after the first starts where the one before would
 have left the generators without that: two resets on from its own start (its
 start, and its end's partial reset). Two policies sampled from fresh envs of
 one seed thus start the same episodes. After a call the generators stay where
-its last round left them, so that runs of one round per call (the defaults)
-reproduce as recorded before this rule.
+its last round left them, so that training runs (one round per call by
+default) reproduce as recorded before this rule; with settle=True (evaluations)
+they end where one more round would start, so that the next call's episodes
+do not follow from this call's policy either.
 """
 
 import math
@@ -80,10 +82,10 @@ class EpisodeSampler:
     """Exactly `episodes` complete episodes per call, in ceil(episodes / num_envs) rounds."""
 
     def __init__(self, env: AdroitEnv, policy, episodes: int,
-                 exploration: ExplorationType = ExplorationType.RANDOM):
+                 exploration: ExplorationType = ExplorationType.RANDOM, settle: bool = False):
         if episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {episodes}")
-        self.env, self.episodes = env, episodes
+        self.env, self.episodes, self.settle = env, episodes, settle
         self.rounds = math.ceil(episodes / env.num_envs)
         fresh = env.rng_state()  # the Collector resets the env once when built, and its first batch again
         self.collector = Collector(
@@ -109,16 +111,22 @@ class EpisodeSampler:
         rounds = []
         start = self.env.rng_state()
         for k in range(self.rounds):
-            if k:  # two reset draws on from the last round's start: its start and its end's reset (module docstring)
-                self.env.set_rng_state(start)
-                self.env.skip_reset_draws(2)
-                start = self.env.rng_state()
+            if k:
+                self._to_round(start, k)
             episodes = next(self._batches)[: self.episodes - k * self.env.num_envs]
             episodes["mask"] = first_episode_mask(episodes["next", "done"][..., 0])
             rounds.append(episodes)
             if each_round is not None:
                 each_round(episodes)
+        if self.settle:
+            self._to_round(start, self.rounds)
         return torch.cat(rounds, 0)
+
+    def _to_round(self, start: list[dict], k: int) -> None:
+        """The generators where round k starts: two reset draws per round on from the call's start (its
+        start and its end's reset), however the rounds before ended (module docstring)."""
+        self.env.set_rng_state(start)
+        self.env.skip_reset_draws(2 * k)
 
     def shutdown(self) -> None:
         self.collector.shutdown()
