@@ -15,12 +15,11 @@ with a non-zero sparse return: can wider exploration give the RL term a signal?
 """
 
 import argparse
-import os
-
-from pathlib import Path
 
 import numpy as np
 import torch
+
+from released_data import DOOR_DEMOS
 
 from dexrl.demos import load_demos
 from dexrl.demos.replay import replay_demos
@@ -29,13 +28,10 @@ from dexrl.evaluation import evaluate
 from dexrl.losses import behaviour_cloning, set_normalisation_from_demos
 from dexrl.policies import GaussianMLP, make_actor
 
-SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
-DEMOS = SHARED / "demos/hand_dapg/door-v0_demos.pickle"
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--demos", default=str(DEMOS))
+    parser.add_argument("--demos", default=str(DOOR_DEMOS))
     parser.add_argument("--task", default="door")
     parser.add_argument("--epochs", type=int, nargs="+", default=[5, 30])
     parser.add_argument("--subsets", nargs="+", choices=["all", "successful"], default=["all", "successful"])

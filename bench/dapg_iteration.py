@@ -15,7 +15,6 @@ The ratio (1)/(2) is the overhead of everything dexrl adds; the target is 1.3.
 """
 
 import argparse
-import os
 import statistics
 import time
 from pathlib import Path
@@ -25,11 +24,11 @@ import mujoco
 import numpy as np
 import torch
 
+from released_data import DOOR_DEMOS
+
 from dexrl.config import DemosConfig, EvalSettings, ExperimentConfig
 from dexrl.envs import FRAME_SKIP
 from dexrl.experiment import Experiment
-
-SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
 
 
 def pure_simulation_seconds(env, actions: np.ndarray) -> float:
@@ -63,7 +62,7 @@ def time_calls(obj, name: str) -> list[float]:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--iterations", type=int, default=5)
-    parser.add_argument("--demos", default=str(SHARED / "demos/hand_dapg/door-v0_demos.pickle"))
+    parser.add_argument("--demos", default=str(DOOR_DEMOS))
     parser.add_argument("--threads", type=int, default=0, help="MuJoCo threads (0: all cores)")
     parser.add_argument("--trajectories", type=int, default=200, help="episodes per iteration (the paper: 200)")
     args = parser.parse_args(argv)

@@ -9,13 +9,13 @@ at an env difference.
 """
 
 import argparse
-import os
 import math
-from pathlib import Path
 
 import gymnasium as gym
 import gymnasium_robotics
 import torch
+
+from released_data import POLICIES
 
 from dexrl.envs import TASKS, make_env
 from dexrl.evaluation import evaluate
@@ -23,8 +23,6 @@ from dexrl.policies import load_policy, make_actor
 
 V1 = {"door": "AdroitHandDoor-v1", "hammer": "AdroitHandHammer-v1", "pen": "AdroitHandPen-v1",
       "relocate": "AdroitHandRelocate-v1"}
-SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
-POLICIES = SHARED / "demos/hand_dapg/policies"
 
 
 def v1_success_rate(task: str, net, episodes: int) -> float:

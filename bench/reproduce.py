@@ -26,11 +26,12 @@ Arguments after -- are passed to every run as Hydra overrides. `dexrl-report
 
 import argparse
 import json
-import os
 import statistics
 import subprocess
 import sys
 from pathlib import Path
+
+from released_data import POLICIES
 
 from dexrl.config import run_name
 from dexrl.demos import expert_demos_file
@@ -38,7 +39,7 @@ from dexrl.report.scalars import read_scalars
 from dexrl.run_folder import SUMMARY_FILE
 
 REPO = Path(__file__).resolve().parents[1]
-EXPERTS = Path(os.environ.get("DEXRL_SHARED", REPO.parent / "shared")) / "demos" / "hand_dapg" / "policies"
+EXPERTS = POLICIES
 
 # experiment -> (task, [(algo, reward, demos)], iterations[, overrides]); demos: a conf/demos option
 EXPERIMENTS = {

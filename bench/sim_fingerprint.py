@@ -15,17 +15,16 @@ instead, so that its lines depend on MuJoCo alone.
 
 import argparse
 import hashlib
-import os
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import torch
 
+from released_data import POLICIES
+
 from dexrl.envs import TASKS, make_env
 from dexrl.policies import load_policy
-
-SHARED = Path(os.environ.get("DEXRL_SHARED", Path(__file__).resolve().parents[2] / "shared"))
 
 
 def fingerprint(task: str, policies: Path | None, num_envs: int = 8, noise: float = 0.1) -> str:
@@ -55,7 +54,7 @@ def fingerprint(task: str, policies: Path | None, num_envs: int = 8, noise: floa
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policies", type=Path, default=SHARED / "demos" / "hand_dapg" / "policies")
+    parser.add_argument("--policies", type=Path, default=POLICIES)
     parser.add_argument("--no-policy", action="store_true", help="seeded uniform actions instead of the experts")
     args = parser.parse_args()
     policies, kind = (None, " actions=uniform") if args.no_policy else (args.policies, "")
