@@ -402,36 +402,36 @@ def test_html_is_self_contained_with_configs_a_click_away(report):
     assert "<td>door</td><td>DAPG (sp)</td><td>3</td><td>44 (40–∞)</td><td>4.89</td><td>45</td><td>0</td><td>42</td>" in html
 
 
+def report_cli(*args: str) -> subprocess.CompletedProcess:
+    """dexrl-report with args, from the repo, its output captured."""
+    return subprocess.run([sys.executable, "-m", "dexrl.cli.report", *args], cwd=REPO, capture_output=True,
+                          text=True, timeout=300)
+
+
 def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):
-    p = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", str(tmp_path)], cwd=REPO,
-                       capture_output=True, text=True, timeout=300)
+    p = report_cli(str(sweep), "--out", str(tmp_path))
     assert p.returncode == 0, p.stderr
     assert p.stdout.splitlines()[0] == "10 runs (9 finished, 1 in progress, 0 interrupted), 4 skipped, 1 evaluations"
     assert p.stdout.splitlines()[-1] == str(tmp_path / "report.html")
     skipped = [line for line in p.stderr.splitlines() if line.startswith("skipped ")]
     assert len(skipped) == 4 and any(line.endswith("/seed0: failed: demo file /nowhere does not exist")
                                      and "hammer-dapg-sparse" in line for line in skipped)
-    missing = subprocess.run([sys.executable, "-m", "dexrl.cli.report", "/nowhere/runs"], cwd=REPO,
-                             capture_output=True, text=True, timeout=300)
+    missing = report_cli("/nowhere/runs")
     assert missing.returncode == 2 and "dexrl-report: error: not a folder: /nowhere/runs" in missing.stderr
     (tmp_path / "a_file").write_text("")
-    blocked = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out",
-                              str(tmp_path / "a_file" / "report")], cwd=REPO, capture_output=True, text=True, timeout=300)
+    blocked = report_cli(str(sweep), "--out", str(tmp_path / "a_file" / "report"))
     assert blocked.returncode == 2 and "Traceback" not in blocked.stderr
     assert (f"dexrl-report: error: --out {tmp_path}/a_file/report: {tmp_path}/a_file is a file, not a folder to "
             "write into") in blocked.stderr
-    unwritable = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", "/sys/report"],
-                                cwd=REPO, capture_output=True, text=True, timeout=300)
+    unwritable = report_cli(str(sweep), "--out", "/sys/report")
     assert unwritable.returncode == 2 and "Traceback" not in unwritable.stderr
     assert re.search(r"dexrl-report: error: --out /sys/report: cannot write into /sys \((Permission denied|"
                      r"Operation not permitted)\)", unwritable.stderr)  # sysfs, even for root
-    too_long = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(sweep), "--out", "/tmp/" + "x" * 300],
-                              cwd=REPO, capture_output=True, text=True, timeout=300)  # the OS's own error, one line
+    too_long = report_cli(str(sweep), "--out", "/tmp/" + "x" * 300)  # the OS's own error, one line
     assert too_long.returncode == 2 and "Traceback" not in too_long.stderr
     assert too_long.stderr.startswith("dexrl-report: error: [Errno 36] File name too long: '/tmp/xxx")
     (tmp_path / "empty").mkdir()  # e.g. a mistyped folder: no report that looks like one
-    empty = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(tmp_path / "empty"), "--out",
-                            str(tmp_path / "none")], cwd=REPO, capture_output=True, text=True, timeout=300)
+    empty = report_cli(str(tmp_path / "empty"), "--out", str(tmp_path / "none"))
     assert empty.returncode == 2 and not (tmp_path / "none").exists()
     assert (f"dexrl-report: error: no run folders (with config.json) or dexrl-eval folders (with episodes.json or "
             f"robustness.csv) in {tmp_path}/empty") in empty.stderr
@@ -447,8 +447,7 @@ def test_a_seed_found_in_two_folders_is_flagged_on_both(tmp_path):
     assert warned[a] == [f"seed 0 of this method is also in {b}: Table I counts each as a seed"]
     assert warned[b] == [f"seed 0 of this method is also in {a}: Table I counts each as a seed"]
     assert warned[tmp_path / "b" / "door-npg-shaped" / "seed1"] == []
-    p = subprocess.run([sys.executable, "-m", "dexrl.cli.report", str(tmp_path), "--out", str(tmp_path / "out")],
-                       cwd=REPO, capture_output=True, text=True, timeout=300)
+    p = report_cli(str(tmp_path), "--out", str(tmp_path / "out"))
     assert f"warning {a}: seed 0 of this method is also in {b}" in p.stderr
 
 
