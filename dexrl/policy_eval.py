@@ -6,6 +6,7 @@ evaluation runs from Python as from the command line.
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import torch
 
@@ -19,7 +20,14 @@ from .report.grid import write_grid
 from .robustness import robustness_grid
 from .video import frame_checks, record_episodes
 
-__all__ = ["check_eval", "load_actor", "run_eval", "run_grid", "run_video", "grid_requested"]
+__all__ = ["EvalPolicy", "check_eval", "load_eval_policy", "run_eval", "run_grid", "run_video", "grid_requested"]
+
+
+class EvalPolicy(NamedTuple):
+    """A loaded policy's actor and the file it was read from (a run folder's policy.pt or latest checkpoint,
+    resolved once: a run still training may write a newer one while the evaluation runs)."""
+    actor: object
+    file: Path
 
 
 def check_eval(cfg: EvalConfig) -> None:
@@ -48,32 +56,33 @@ def grid_requested(cfg: EvalConfig) -> bool:
     return bool(cfg.grid.mass or cfg.grid.size)
 
 
-def load_actor(cfg: EvalConfig):
+def load_eval_policy(cfg: EvalConfig) -> EvalPolicy:
     """Checked values and torch's threads; the policy file's actor, its sizes checked against the task's."""
     check_eval(cfg)
     torch.set_num_threads(cfg.torch_threads)
-    return policy_actor(load_task_policy(cfg.policy, cfg.task.name))
+    file = policy_file(cfg.policy)
+    return EvalPolicy(policy_actor(load_task_policy(file, cfg.task.name)), file)
 
 
-def _seeded(cfg: EvalConfig, actor):
-    """actor (loaded by load_actor if None), torch seeded so that sampled actions follow cfg.seed in
+def _seeded(cfg: EvalConfig, policy: EvalPolicy | None) -> EvalPolicy:
+    """policy (loaded by load_eval_policy if None), torch seeded so that sampled actions follow cfg.seed in
     each of the video, the grid and the evaluation alike."""
-    actor = load_actor(cfg) if actor is None else actor
+    policy = load_eval_policy(cfg) if policy is None else policy
     torch.manual_seed(cfg.seed)
-    return actor
+    return policy
 
 
-def run_eval(cfg: EvalConfig, out_dir: Path, actor=None) -> dict:
-    """Success and return of cfg.episodes episodes; writes episodes.json. actor: load_actor's, if the
+def run_eval(cfg: EvalConfig, out_dir: Path, policy: EvalPolicy | None = None) -> dict:
+    """Success and return of cfg.episodes episodes; writes episodes.json. policy: load_eval_policy's, if the
     caller has it already."""
-    actor = _seeded(cfg, actor)
+    actor, file = _seeded(cfg, policy)
     num_envs = eval_num_envs(cfg.episodes, cfg.num_envs)
     env = make_env(cfg.task.name, num_envs=num_envs, reward=cfg.reward.type, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
     stats = evaluate(env, actor, cfg.episodes, stochastic=cfg.stochastic)
     result = {"task": cfg.task.name, "reward": cfg.reward.type, "mass_scale": cfg.task.mass_scale,
               "size_scale": cfg.task.size_scale,
-              "policy": str(cfg.policy), "policy_file": str(policy_file(cfg.policy)), "episodes": cfg.episodes,
+              "policy": str(cfg.policy), "policy_file": str(file), "episodes": cfg.episodes,
               "seed": cfg.seed, "num_envs": num_envs, "stochastic": cfg.stochastic,
               "success_rate": stats.success_rate, "mean_return": stats.mean_return,
               "per_episode": stats.as_records()}
@@ -89,9 +98,9 @@ def _grid_axes(cfg: EvalConfig) -> tuple[list[float], list[float]]:
             cfg.grid.size or [fixed_scale("task.size_scale", cfg.task.size_scale, why)])
 
 
-def run_grid(cfg: EvalConfig, out_dir: Path, actor=None) -> list[dict]:
+def run_grid(cfg: EvalConfig, out_dir: Path, policy: EvalPolicy | None = None) -> list[dict]:
     """Success on every grid.mass x grid.size scaling; writes robustness.csv and robustness.png."""
-    actor = _seeded(cfg, actor)
+    actor = _seeded(cfg, policy).actor
     masses, sizes = _grid_axes(cfg)
     cells = robustness_grid(cfg.task.name, actor, masses, sizes, cfg.episodes, seed=cfg.seed, reward=cfg.reward.type,
                             threads=cfg.threads, num_envs=cfg.num_envs, stochastic=cfg.stochastic)
@@ -99,11 +108,11 @@ def run_grid(cfg: EvalConfig, out_dir: Path, actor=None) -> list[dict]:
     return cells
 
 
-def run_video(cfg: EvalConfig, out_dir: Path, actor=None) -> list[dict]:
+def run_video(cfg: EvalConfig, out_dir: Path, policy: EvalPolicy | None = None) -> list[dict]:
     """render.episodes videos as video_<k>.mp4: with the mean action, the evaluation's first episodes (same
     seed: simulation k starts as the evaluation's does); with stochastic=true, other draws of the noise."""
     r = cfg.render
-    actor = _seeded(cfg, actor)
+    actor = _seeded(cfg, policy).actor
     env = make_env(cfg.task.name, num_envs=r.episodes, reward=cfg.reward.type, seed=cfg.seed, threads=cfg.threads,
                    mass_scale=cfg.task.mass_scale, size_scale=cfg.task.size_scale)
     return record_episodes(env, actor, out_dir, width=r.width, height=r.height, camera=r.camera, fps=r.fps,

@@ -17,7 +17,7 @@ from PIL import Image
 from shared_data import expert, needs_shared
 
 from dexrl.cli._hydra import CONF_DIR, register_configs
-from dexrl.policy_eval import load_actor, run_eval, run_grid
+from dexrl.policy_eval import load_eval_policy, run_eval, run_grid
 from dexrl.config import EvalConfig, GridConfig, RenderConfig, TaskConfig
 from dexrl.envs import make_env
 from dexrl.experiment import Experiment
@@ -105,14 +105,27 @@ def test_sampled_evaluation_follows_the_seed(tmp_path):
         return EvalConfig(task=TaskConfig("door"), policy=str(policy), episodes=2, seed=seed, stochastic=True,
                           threads=1)
 
-    def returns(seed, actor=None):
-        return [e["return"] for e in run_eval(config(seed), tmp_path / f"seed{seed}", actor)["per_episode"]]
+    def returns(seed, policy=None):
+        return [e["return"] for e in run_eval(config(seed), tmp_path / f"seed{seed}", policy)["per_episode"]]
 
     first = returns(0)
     torch.manual_seed(123)  # whatever torch's state was, the seed decides the action noise
     assert returns(0) == first and returns(1) != first
-    actor = load_actor(config(0))  # read once, as dexrl-eval does for its video, grid and evaluation
-    assert returns(1, actor) != first and returns(0, actor) == first
+    loaded = load_eval_policy(config(0))  # read once, as dexrl-eval does for its video, grid and evaluation
+    assert returns(1, loaded) != first and returns(0, loaded) == first
+
+
+def test_an_evaluated_run_folder_names_the_file_it_read_even_if_a_newer_one_comes(tmp_path):
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    save_policy(GaussianMLP(39, 28, [8]), run / "policy.pt")
+    config = EvalConfig(task=TaskConfig("door"), policy=str(run), episodes=2, threads=1)
+    loaded = load_eval_policy(config)
+    torch.save({"policy": torch.load(run / "policy.pt", weights_only=True)}, run / "checkpoints" / "iter_000007.pt")
+    newer = (run / "policy.pt").stat().st_mtime_ns + 10**9
+    os.utime(run / "checkpoints" / "iter_000007.pt", ns=(newer, newer))  # the run resumed and checkpointed meanwhile
+    assert run_eval(config, tmp_path / "eval", loaded)["policy_file"] == str(run / "policy.pt")
+    assert run_eval(config, tmp_path / "eval2")["policy_file"] == str(run / "checkpoints" / "iter_000007.pt")
 
 
 def test_a_stochastic_grid_draws_the_same_noise_in_every_cell():
@@ -149,8 +162,8 @@ def test_bad_grid_and_video_settings_are_refused(tmp_path):
                              (RenderConfig(fps=0), "render.fps must be >= 1, got 0"),
                              (RenderConfig(width=100), "render.width must be a positive multiple of 16")):
         with pytest.raises(ValueError, match=re.escape(expected)):
-            load_actor(EvalConfig(task=TaskConfig("door"), policy=str(policy), video=True, render=render))
-        load_actor(EvalConfig(task=TaskConfig("door"), policy=str(policy), render=render))  # only read with video
+            load_eval_policy(EvalConfig(task=TaskConfig("door"), policy=str(policy), video=True, render=render))
+        load_eval_policy(EvalConfig(task=TaskConfig("door"), policy=str(policy), render=render))  # only read with video
 
 
 def test_rendering_without_a_headless_backend_says_what_to_set(tmp_path):

@@ -18,7 +18,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 
 from ..config import EvalConfig
-from ..policy_eval import grid_requested, load_actor, run_eval, run_grid, run_video
+from ..policy_eval import grid_requested, load_eval_policy, run_eval, run_grid, run_video
 from ._hydra import CONF_DIR, friendly_errors, register_configs, typed_config
 
 
@@ -26,18 +26,18 @@ from ._hydra import CONF_DIR, friendly_errors, register_configs, typed_config
 def _main(cfg) -> None:
     config: EvalConfig = typed_config(cfg)
     out_dir = Path(HydraConfig.get().runtime.output_dir)
-    actor = load_actor(config)  # every check, and the policy file read once, before the video (if any) is filmed
+    policy = load_eval_policy(config)  # every check, and the policy file read once, before the video (if any) is filmed
     if config.video:
-        for v in run_video(config, out_dir, actor):
+        for v in run_video(config, out_dir, policy):
             print(f"video={v['path']} success={v['success']} length={v['length']}")
     if grid_requested(config):
-        cells = run_grid(config, out_dir, actor)
+        cells = run_grid(config, out_dir, policy)
         for c in cells:
             print(f"mass_scale={c['mass_scale']:g} size_scale={c['size_scale']:g} "
                   f"success_rate={c['success_rate']:.4f}")
         print(f"success_rate={statistics.fmean(c['success_rate'] for c in cells):.4f}")
         return
-    result = run_eval(config, out_dir, actor)
+    result = run_eval(config, out_dir, policy)
     print(f"mean_return={result['mean_return']:.2f}")
     print(f"success_rate={result['success_rate']:.4f}")
 
