@@ -29,3 +29,16 @@ hydra:
     subdir: ${dexrl.run_name:${task.name},${algo.name},${reward.type},${dexrl.demos_read:${algo},${demos.name}}}/seed${seed}
   job:
     chdir: false
+  help:  # the command's usage and the groups it reads (Hydra's default lists every group in conf/)
+    template: |-
+      ${dexrl.usage:dexrl.cli.train}
+      == Configuration groups ==
+      Compose your configuration from those groups (group=option)
+
+      ${dexrl.group_options:algo,demos,reward,task,hydra/launcher}
+
+      == Config ==
+      Override anything in the config (foo.bar=value)
+
+      $CONFIG
+      ${hydra.help.footer}

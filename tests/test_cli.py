@@ -95,6 +95,20 @@ def test_eval_refuses_bad_policies_clearly(tmp_path):
     assert not list(tmp_path.glob("outputs/eval/*/*/episodes.json"))
 
 
+def test_help_gives_the_usage_and_the_groups_each_command_reads(tmp_path):
+    train = run("dexrl.cli.train", "algo=npg", "--help", cwd=tmp_path)
+    assert train.returncode == 0 and train.stdout.startswith("dexrl [group=option ...] [key=value ...]: one training")
+    groups = train.stdout.split("== Configuration groups ==")[1].split("== Config ==")[0].strip().splitlines()[2:]
+    assert groups == ["algo: bc, bc_rl, dapg, dapg_released, dapg_tuned, ddpg, ddpgfd, npg",
+                      "demos: expert, human, minari, none", "reward: shaped, sparse", "task: door, hammer, pen, relocate",
+                      "hydra/launcher: local, parallel, slurm"]  # not the schemas behind the algo options
+    assert "\nalgo:\n  name: npg\n" in train.stdout  # the config as composed with the overrides
+    evaluation = run("dexrl.cli.eval", "--help", cwd=tmp_path)
+    assert evaluation.returncode == 0 and evaluation.stdout.startswith("dexrl-eval task=door policy=PATH episodes=100")
+    assert "\ntask: door, hammer, pen, relocate\nreward: shaped, sparse\n\n== Config ==" in evaluation.stdout
+    assert "algo:" not in evaluation.stdout  # eval reads no algo
+
+
 def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):
     p = run("dexrl.cli.demos", "replya", cwd=tmp_path)
     assert p.returncode == 2 and "expected a command (replay, generate), got 'replya'" in p.stderr

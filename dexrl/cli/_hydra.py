@@ -2,6 +2,7 @@
 
 import dataclasses
 import difflib
+import importlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,11 +37,24 @@ def threads_per_job(n_jobs: int) -> int:
     return max(1, cores // jobs)
 
 
+def group_options(*groups: str) -> str:
+    """--help's list of the groups a command reads and their options (conf/'s files): the command's own,
+    not every group in conf/ nor the schemas behind them."""
+    return "\n".join(f"{g}: {', '.join(sorted(p.stem for p in (CONF_DIR / g).glob('*.yaml')))}" for g in groups)
+
+
+def usage(module: str) -> str:
+    """--help's header: the entry point's docstring ($ doubled: Hydra fills the template with string.Template)."""
+    return importlib.import_module(module).__doc__.replace("$", "$$")
+
+
 # at import, so that a sweep's worker processes, which import the entry point, know it too
 OmegaConf.register_new_resolver("dexrl.threads_per_job", threads_per_job, replace=True)
 OmegaConf.register_new_resolver("dexrl.run_name", run_name, replace=True)
 OmegaConf.register_new_resolver("dexrl.demos_read", demos_read, replace=True)
 OmegaConf.register_new_resolver("dexrl.sweeping", sweeping, replace=True)
+OmegaConf.register_new_resolver("dexrl.group_options", group_options, replace=True)
+OmegaConf.register_new_resolver("dexrl.usage", usage, replace=True)
 
 
 def typed_config(cfg):
