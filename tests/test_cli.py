@@ -8,6 +8,7 @@ import time
 
 import pytest
 import torch
+from commands import dexrl_command
 from shared_data import DOOR_DEMOS, expert, needs_shared
 from terminal import as_from_a_terminal
 
@@ -16,14 +17,9 @@ from dexrl.evaluation import evaluate
 from dexrl.policies import load_policy, make_actor
 
 
-def run(module, *args, cwd):
-    return subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=600)
-
-
 @needs_shared
 def test_eval_door_expert_succeeds_and_writes_episodes(tmp_path):
-    p = run("dexrl.cli.eval", "task=door", f"policy={expert('door')}", "episodes=100", cwd=tmp_path)
+    p = dexrl_command("eval", "task=door", f"policy={expert('door')}", "episodes=100", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     last = p.stdout.strip().splitlines()[-1]
     assert last == "success_rate=1.0000"  # the README's 100 % (the issue asks for >= 0.95)
@@ -35,7 +31,7 @@ def test_eval_door_expert_succeeds_and_writes_episodes(tmp_path):
     assert p.stdout.strip().splitlines()[-2] == f"mean_return={data['mean_return']:.2f}"
     assert data["mean_return"] == pytest.approx(sum(returns) / 100)
     assert all(e["success"] == (e["goal_steps"] > 25) for e in data["per_episode"])
-    sparse = run("dexrl.cli.eval", "task=door", f"policy={expert('door')}", "episodes=4", "reward=sparse",
+    sparse = dexrl_command("eval", "task=door", f"policy={expert('door')}", "episodes=4", "reward=sparse",
                  f"hydra.run.dir={tmp_path / 'sparse'}", cwd=tmp_path)
     assert sparse.returncode == 0, sparse.stderr
     episodes = json.loads((tmp_path / "sparse" / "episodes.json").read_text())["per_episode"]
@@ -60,7 +56,7 @@ def test_released_experts_succeed(task, episodes, floor):
 
 @needs_shared
 def test_replaying_the_human_door_demos_matches_their_returns(tmp_path):
-    p = run("dexrl.cli.demos", "replay", "task=door", f"path={DOOR_DEMOS}", cwd=tmp_path)
+    p = dexrl_command("demos", "replay", "task=door", f"path={DOOR_DEMOS}", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     lines = p.stdout.strip().splitlines()
     assert len(lines) == 1 + 25 + 1
@@ -73,70 +69,70 @@ def test_replaying_the_human_door_demos_matches_their_returns(tmp_path):
 
 @needs_shared
 def test_eval_refuses_bad_policies_clearly(tmp_path):
-    missing = run("dexrl.cli.eval", "task=door", "policy=nope.pickle", cwd=tmp_path)
+    missing = dexrl_command("eval", "task=door", "policy=nope.pickle", cwd=tmp_path)
     assert missing.returncode == 2 and "dexrl-eval: error: policy file nope.pickle does not exist" in missing.stderr
     truncated = tmp_path / "truncated.pickle"
     truncated.write_bytes(expert("door").read_bytes()[:1000])
-    p = run("dexrl.cli.eval", "task=door", f"policy={truncated}", cwd=tmp_path)
+    p = dexrl_command("eval", "task=door", f"policy={truncated}", cwd=tmp_path)
     assert p.returncode == 2 and "truncated.pickle" in p.stderr and "Traceback" not in p.stderr
-    wrong = run("dexrl.cli.eval", "task=pen", f"policy={expert('door')}", cwd=tmp_path)
+    wrong = dexrl_command("eval", "task=pen", f"policy={expert('door')}", cwd=tmp_path)
     assert wrong.returncode == 2
     assert "takes observations of size 39, the task gives 45" in wrong.stderr
     from dexrl.policies import GaussianMLP, save_policy
 
     save_policy(GaussianMLP(39, 5), tmp_path / "five_actions.pt")
-    outputs = run("dexrl.cli.eval", "task=door", f"policy={tmp_path / 'five_actions.pt'}", cwd=tmp_path)
+    outputs = dexrl_command("eval", "task=door", f"policy={tmp_path / 'five_actions.pt'}", cwd=tmp_path)
     assert outputs.returncode == 2 and "outputs actions of size 5, the task expects 28" in outputs.stderr
-    task = run("dexrl.cli.eval", "task=drawer", f"policy={expert('door')}", cwd=tmp_path)
+    task = dexrl_command("eval", "task=drawer", f"policy={expert('door')}", cwd=tmp_path)
     assert task.returncode != 0
     assert "Could not find 'task/drawer'" in task.stderr and "Available options in 'task'" in task.stderr
-    mandatory = run("dexrl.cli.eval", "task=door", cwd=tmp_path)
+    mandatory = dexrl_command("eval", "task=door", cwd=tmp_path)
     assert mandatory.returncode == 2 and "missing mandatory value: policy" in mandatory.stderr
     assert not list(tmp_path.glob("outputs/eval/*/*/episodes.json"))
 
 
 def test_help_gives_the_usage_and_the_groups_each_command_reads(tmp_path):
-    train = run("dexrl.cli.train", "algo=npg", "--help", cwd=tmp_path)
+    train = dexrl_command("train", "algo=npg", "--help", cwd=tmp_path)
     assert train.returncode == 0 and train.stdout.startswith("dexrl [group=option ...] [key=value ...]: one training")
     groups = train.stdout.split("== Configuration groups ==")[1].split("== Config ==")[0].strip().splitlines()[2:]
     assert groups == ["algo: bc, bc_rl, dapg, dapg_released, dapg_tuned, ddpg, ddpgfd, npg",
                       "demos: expert, human, minari, none", "reward: shaped, sparse", "task: door, hammer, pen, relocate",
                       "hydra/launcher: local, parallel, slurm"]  # not the schemas behind the algo options
     assert "\nalgo:\n  name: npg\n" in train.stdout  # the config as composed with the overrides
-    evaluation = run("dexrl.cli.eval", "--help", cwd=tmp_path)
+    evaluation = dexrl_command("eval", "--help", cwd=tmp_path)
     assert evaluation.returncode == 0 and evaluation.stdout.startswith("dexrl-eval task=door policy=PATH episodes=100")
     assert "\ntask: door, hammer, pen, relocate\nreward: shaped, sparse\n\n== Config ==" in evaluation.stdout
     assert "algo:" not in evaluation.stdout  # eval reads no algo
 
 
 def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):
-    p = run("dexrl.cli.demos", "replya", cwd=tmp_path)
+    p = dexrl_command("demos", "replya", cwd=tmp_path)
     assert p.returncode == 2 and "expected a command (replay, generate), got 'replya'" in p.stderr
-    bare = run("dexrl.cli.demos", cwd=tmp_path)
+    bare = dexrl_command("demos", cwd=tmp_path)
     assert bare.returncode == 2 and "expected a command (replay, generate), got nothing" in bare.stderr
-    usage = run("dexrl.cli.demos", "--help", cwd=tmp_path)
+    usage = dexrl_command("demos", "--help", cwd=tmp_path)
     assert usage.returncode == 0 and usage.stdout.startswith("dexrl-demos COMMAND key=value...")
     bad = tmp_path / "bad.pickle"
     bad.write_bytes(b"not a pickle")
-    p = run("dexrl.cli.demos", "replay", "task=door", f"path={bad}", cwd=tmp_path)
+    p = dexrl_command("demos", "replay", "task=door", f"path={bad}", cwd=tmp_path)
     assert p.returncode == 2 and "bad.pickle" in p.stderr and "Traceback" not in p.stderr
-    p = run("dexrl.cli.demos", "replay", "task=door", f"path={bad}", "skip=-1", cwd=tmp_path)
+    p = dexrl_command("demos", "replay", "task=door", f"path={bad}", "skip=-1", cwd=tmp_path)
     assert p.returncode == 2 and "skip must be >= 0 (leading steps left out of both returns), got -1" in p.stderr
-    p = run("dexrl.cli.demos", "replay", "task=door", f"path={bad}", "threads=-1", cwd=tmp_path)
+    p = dexrl_command("demos", "replay", "task=door", f"path={bad}", "threads=-1", cwd=tmp_path)
     assert p.returncode == 2 and "threads must be >= 0 (0: all cores), got -1" in p.stderr  # before the file is read
-    p = run("dexrl.cli.demos", "replay", "task=door", f"path={bad}", "task.size_scale=1.2", cwd=tmp_path)
+    p = dexrl_command("demos", "replay", "task=door", f"path={bad}", "task.size_scale=1.2", cwd=tmp_path)
     assert p.returncode == 2 and "task.size_scale must be 1 for door, got 1.2" in p.stderr  # likewise
 
 
 @needs_shared
 def test_replay_refuses_a_skip_past_the_shortest_demo(tmp_path):
-    p = run("dexrl.cli.demos", "replay", "task=door", f"path={DOOR_DEMOS}", "skip=5000", cwd=tmp_path)
+    p = dexrl_command("demos", "replay", "task=door", f"path={DOOR_DEMOS}", "skip=5000", cwd=tmp_path)
     assert p.returncode == 2 and "skip must be below the shortest demo's length, 223, got 5000" in p.stderr
 
 
 @needs_shared
 def test_demos_of_another_task_are_refused(tmp_path):
-    p = run("dexrl.cli.demos", "replay", "task=hammer", f"path={DOOR_DEMOS}", cwd=tmp_path)
+    p = dexrl_command("demos", "replay", "task=hammer", f"path={DOOR_DEMOS}", cwd=tmp_path)
     assert p.returncode == 2
     assert "observations of size 39 and actions of size 28; task hammer expects 46 and 26" in p.stderr
 

@@ -14,6 +14,7 @@ import h5py
 import numpy as np
 import pytest
 import torch
+from commands import demos_cli
 from shared_data import DOOR_DEMOS, expert, needs_shared
 
 from dexrl.demos.generate import generate_file
@@ -467,14 +468,9 @@ def test_policy_that_never_succeeds_is_refused():
         generate("door", net, episodes=1)
 
 
-def _run(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "dexrl.cli.demos", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=300)
-
-
 @needs_shared
 def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
-    p = _run("generate", "task=hammer", f"policy={expert('hammer')}", "episodes=2", "noise=0.1", "seed=1",
+    p = demos_cli("generate", "task=hammer", f"policy={expert('hammer')}", "episodes=2", "noise=0.1", "seed=1",
              cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     lines = p.stdout.strip().splitlines()
@@ -488,7 +484,7 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
     attrs = demo_file_attrs(path)
     assert attrs["noise"] == 0.1 and attrs["seed"] == 1 and attrs["policy"] == str(expert("hammer"))
     # the replay tool accepts it, and the returns match
-    r = _run("replay", "task=hammer", f"path={path}", cwd=tmp_path)
+    r = demos_cli("replay", "task=hammer", f"path={path}", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().splitlines()[-1] == "median_ratio=1.0000"
     # an explicit out= (in process: no second start-up), and a clear error for a policy of the wrong task

@@ -16,6 +16,7 @@ from pathlib import Path
 import mujoco
 import pytest
 import torch
+from commands import REPO, train_cli
 from composing import composed
 from hydra import compose, initialize_config_dir
 from shared_data import DOOR_DEMOS, expert, needs_shared
@@ -33,7 +34,6 @@ from dexrl.policies import load_policy
 from dexrl.policies.mjrl import load_mjrl_policy
 from dexrl.run_folder import latest_checkpoint
 
-REPO = Path(__file__).resolve().parents[1]
 TINY = ["trajectories_per_iter=4", "num_envs=4", "eval.episodes=2", "eval.every=1", "wandb=false",
         "progress=false", "threads=1", f"demos.path={DOOR_DEMOS}", "algo.bc_epochs=1"]
 
@@ -85,30 +85,25 @@ def test_defaults():
     assert a.hidden_sizes == [32, 32] and a.min_log_std == -3.0 and a.bc_loss == "nll"
 
 
-def run_cli(*args, cwd=REPO, **kw):
-    return subprocess.run([sys.executable, "-m", "dexrl.cli.train", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=600, **kw)
-
-
 def test_bad_config_is_refused_at_start(tmp_path):
     out = f"hydra.run.dir={tmp_path}/run"
-    typo = run_cli("algo.stepsize=0.1", out)
+    typo = train_cli("algo.stepsize=0.1", out)
     assert typo.returncode != 0 and "Key 'stepsize' not in 'PolicyGradientConfig'" in typo.stderr  # Hydra's
-    wrong_type = run_cli("algo.step_size=big", out)
+    wrong_type = train_cli("algo.step_size=big", out)
     assert wrong_type.returncode != 0
     assert "Value 'big' of type 'str' could not be converted to Float" in wrong_type.stderr
-    negative = run_cli("algo.step_size=-1", out)
+    negative = train_cli("algo.step_size=-1", out)
     assert negative.returncode == 2
     assert "dexrl: error: algo.step_size must be > 0 and finite, got -1.0" in negative.stderr
-    task = run_cli("task=drawer", out)
+    task = train_cli("task=drawer", out)
     assert task.returncode != 0 and "Could not find 'task/drawer'" in task.stderr  # Hydra's, with the valid ones
-    schema = run_cli("algo=ddpg_schema", out)  # the schemas are not in the algo group: Hydra lists the algorithms
+    schema = train_cli("algo=ddpg_schema", out)  # the schemas are not in the algo group: Hydra lists the algorithms
     assert schema.returncode != 0 and "Could not find 'algo/ddpg_schema'" in schema.stderr
     assert "\tbc\n\tbc_rl\n\tdapg\n\tdapg_released\n\tdapg_tuned\n\tddpg\n\tddpgfd\n\tnpg\n" in schema.stderr
-    missing = run_cli("demos.path=/nowhere/demos.pickle", out)
+    missing = train_cli("demos.path=/nowhere/demos.pickle", out)
     assert missing.returncode == 2 and "demo file /nowhere/demos.pickle does not exist" in missing.stderr
     assert not (tmp_path / "run" / "checkpoints").exists()
-    debug = run_cli("algo.step_size=-1", out, env={**os.environ, "DEXRL_DEBUG": "1"})
+    debug = train_cli("algo.step_size=-1", out, env={**os.environ, "DEXRL_DEBUG": "1"})
     assert debug.returncode != 0 and "Traceback" in debug.stderr and "ValueError: algo.step_size" in debug.stderr
 
 
@@ -204,7 +199,7 @@ def test_missing_demos_are_refused_with_where_else_to_get_them(tmp_path, monkeyp
 def test_a_skipped_update_is_warned_about_in_the_runs_log(tmp_path):
     """BC with an absurd learning rate diverges; its skipped steps are written to train.log and the run ends."""
     run = tmp_path / "run"
-    p = run_cli("iterations=1", *TINY, "algo.bc_lr=1e30", f"hydra.run.dir={run}")
+    p = train_cli("iterations=1", *TINY, "algo.bc_lr=1e30", f"hydra.run.dir={run}")
     assert p.returncode == 0, p.stderr
     log = (run / "train.log").read_text()
     assert re.search(r"WARNING.*behaviour cloning skipped \d+ minibatch step\(s\) with a non-finite loss", log)
@@ -582,7 +577,7 @@ def test_ctrl_c_and_sigterm_say_which_checkpoint_is_kept_and_how_to_go_on(tmp_pa
     if signum == signal.SIGTERM:  # the iterations logged are the ones checkpointed; the command continues them
         rows = (tmp_path / "metrics" / "scalars" / "train" / "success_rate.csv").read_text().splitlines()
         assert len(rows) == int(kept[1])
-        resumed = run_cli(*command[1:])
+        resumed = train_cli(*command[1:])
         assert resumed.returncode == 0, resumed.stderr
         assert json.loads((tmp_path / "summary.json").read_text())["iterations"] == 5
         assert f"versions=mujoco=={mujoco.__version__},torch=={torch.__version__}," in resumed.stdout  # summary line
@@ -612,7 +607,7 @@ def test_killed_run_resumes_to_the_same_end(tmp_path):
     """SIGKILL after the second checkpoint; resume=true ends with the uninterrupted run's metrics and policy."""
     args = ["algo=dapg", "iterations=6", "checkpoint_every=2", *TINY]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
-    assert run_cli(*args, f"hydra.run.dir={whole}").returncode == 0
+    assert train_cli(*args, f"hydra.run.dir={whole}").returncode == 0
     proc = subprocess.Popen([sys.executable, "-m", "dexrl.cli.train", *args, f"hydra.run.dir={cut}"], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
@@ -621,9 +616,9 @@ def test_killed_run_resumes_to_the_same_end(tmp_path):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (cut / "summary.json").exists()
-    again = run_cli(*args, f"hydra.run.dir={cut}")
+    again = train_cli(*args, f"hydra.run.dir={cut}")
     assert again.returncode == 2 and "pass resume=true" in again.stderr
-    resumed = run_cli(*args, "resume=true", f"hydra.run.dir={cut}")
+    resumed = train_cli(*args, "resume=true", f"hydra.run.dir={cut}")
     assert resumed.returncode == 0, resumed.stderr
     done = re.search(r"resuming from \S+iter_(\d+)\.pt: iteration (\d+) done", resumed.stdout + resumed.stderr)
     assert done and int(done[1]) == int(done[2]) >= 2  # it went on from a checkpoint, not from the start
@@ -633,11 +628,11 @@ def test_killed_run_resumes_to_the_same_end(tmp_path):
     s_whole, s_cut = (json.loads((r / "summary.json").read_text()) for r in (whole, cut))
     assert {k: v for k, v in s_whole.items() if k != "wall_time_s"} == {k: v for k, v in s_cut.items()
                                                                          if k != "wall_time_s"}
-    changed = run_cli(*args, "resume=true", "seed=5", "algo.step_size=0.1", f"hydra.run.dir={cut}")
+    changed = train_cli(*args, "resume=true", "seed=5", "algo.step_size=0.1", f"hydra.run.dir={cut}")
     assert changed.returncode == 2 and "config differs from the saved one in: algo.step_size, seed" in changed.stderr
     latest = cut / "checkpoints" / "iter_000006.pt"
     latest.write_bytes(latest.read_bytes()[:1000])  # a truncated checkpoint: named, with the way out
-    broken = run_cli("algo=dapg", "iterations=8", "checkpoint_every=2", *TINY, "resume=true", f"hydra.run.dir={cut}")
+    broken = train_cli("algo=dapg", "iterations=8", "checkpoint_every=2", *TINY, "resume=true", f"hydra.run.dir={cut}")
     assert broken.returncode == 2 and (f"checkpoint {latest} cannot be read (" in broken.stderr and
                                        f"remove it to resume from the one before, {latest.parent}/iter_000004.pt"
                                        in broken.stderr), broken.stderr

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from commands import REPO, report_cli
 from dexrl.report import write_report
 from dexrl.report.curves import band, bands_by_task
 from dexrl.report.figures import method_colors
@@ -19,7 +20,6 @@ from dexrl.experiment.experiment import claim_run_folder
 from dexrl.report.html import _video
 from dexrl.report.runs import Skipped, read_run
 
-REPO = Path(__file__).resolve().parents[1]
 
 
 def write_run(root: Path, task: str, algo: str, reward: str, seed: int, n=None, train=(), evals=(), steps=(),
@@ -400,12 +400,6 @@ def test_html_is_self_contained_with_configs_a_click_away(report):
     assert "<th>Paper N</th>" in html
     assert html.count("<div>mujoco 4.0.1, torch 2.13.0</div>") == 1  # the one run whose summary names them
     assert "<td>door</td><td>DAPG (sp)</td><td>3</td><td>44 (40–∞)</td><td>4.89</td><td>45</td><td>0</td><td>42</td>" in html
-
-
-def report_cli(*args: str) -> subprocess.CompletedProcess:
-    """dexrl-report with args, from the repo, its output captured."""
-    return subprocess.run([sys.executable, "-m", "dexrl.cli.report", *args], cwd=REPO, capture_output=True,
-                          text=True, timeout=300)
 
 
 def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):

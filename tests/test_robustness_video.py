@@ -5,7 +5,6 @@ import os
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
@@ -14,6 +13,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from PIL import Image
+from commands import REPO, eval_cli
 from shared_data import expert, needs_shared
 
 from dexrl.cli._hydra import CONF_DIR, register_configs
@@ -25,12 +25,6 @@ from dexrl.policies import GaussianMLP, make_actor, save_policy
 from dexrl.robustness import robustness_grid
 from dexrl.video import caption, record_episodes
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-def eval_cli(*args, cwd=REPO, env=None):
-    return subprocess.run([sys.executable, "-m", "dexrl.cli.eval", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=600, env=env)
 
 
 def green(frame: np.ndarray) -> int:
@@ -175,8 +169,7 @@ def test_rendering_without_a_headless_backend_says_what_to_set(tmp_path):
     assert p.returncode != 0 and "set MUJOCO_GL=egl (or osmesa) before importing mujoco" in p.stderr
     policy = tmp_path / "policy.pt"  # dexrl-eval video=true with a backend that cannot render here: one line
     save_policy(GaussianMLP(39, 28, [8]), policy)
-    cli = subprocess.run([sys.executable, "-m", "dexrl.cli.eval", "task=door", f"policy={policy}", "video=true",
-                          "episodes=1", f"hydra.run.dir={tmp_path / 'eval'}"], cwd=REPO, capture_output=True,
-                         text=True, timeout=300, env={**env, "MUJOCO_GL": "glfw"})
+    cli = eval_cli("task=door", f"policy={policy}", "video=true", "episodes=1", f"hydra.run.dir={tmp_path / 'eval'}",
+                   env={**env, "MUJOCO_GL": "glfw"})
     assert cli.returncode == 2 and "Traceback" not in cli.stderr
     assert "dexrl-eval: error: MuJoCo renders with glfw, which needs a display: set MUJOCO_GL=egl" in cli.stderr

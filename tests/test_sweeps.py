@@ -8,24 +8,22 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
+from commands import REPO, train_cli
 from composing import composed, hydra_config
 
 from dexrl.cli._hydra import threads_per_job
 import dexrl.experiment.experiment as experiment_module
 from dexrl.experiment import Experiment, RunRefused
 
-REPO = Path(__file__).resolve().parents[1]
 BUDGET = ["iterations=1", "trajectories_per_iter=2", "num_envs=2", "eval.episodes=2", "eval.every=1", "wandb=false",
           "progress=false"]
 TINY = ["task=door", "algo=npg", *BUDGET]
 
 
 def sweep(*args, sweep_dir):
-    return subprocess.run([sys.executable, "-m", "dexrl.cli.train", "-m", *args, f"hydra.sweep.dir={sweep_dir}"],
-                          cwd=REPO, capture_output=True, text=True, timeout=600)
+    return train_cli("-m", *args, f"hydra.sweep.dir={sweep_dir}")
 
 
 def test_threads_per_job_shares_the_cores(monkeypatch):
