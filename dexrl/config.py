@@ -200,8 +200,9 @@ class DDPGConfig:
     noise_sigma: float = 0.2
     ou_theta: float = 0.15
     ou_dt: float = 0.01  # the OU process's time step (torchrl's and OpenAI baselines'); 1: one unit per env step
-    actor_l2: float = 0.0  # L2 term actor_l2 / 2 * |θ|², as Adam weight decay
+    actor_l2: float = 0.0  # L2 term actor_l2 / 2 * |W|² on the layers' weights, weight decay
     critic_l2: float = 1e-2
+    l2_biases: bool = False  # true: the L2 terms take the biases too (dexrl before 2026-12-21)
     # DDPGfD's parts
     demos_in_buffer: bool = False  # demo transitions (replayed with the run's reward) kept in the buffer
     prioritized: bool = False  # p = δ² + per_eps (+ demo_bonus), sampled ∝ p^per_alpha, IS weights ^per_beta

@@ -254,6 +254,39 @@ def test_each_loss_term_sends_gradients_only_to_its_own_network():
         assert all(p.grad is None for p in targets), term
 
 
+def test_the_l2_terms_are_half_the_weight_times_the_squared_weights_and_leave_the_biases_alone():
+    torch.manual_seed(0)
+    actor_net, critic = DeterministicMLP(3, 2, (8,)), QCritic(3, 2, (8,))
+
+    def l2_terms(**kw):
+        loss = DDPGfDLoss(Actor(actor_net, in_keys=["observation"]),
+                          ValueOperator(critic, in_keys=["observation", "action"]), gamma=0.9, actor_l2=0.1,
+                          critic_l2=0.3, **kw)
+        obs = torch.randn(4, 3)
+        nxt = TensorDict(observation=obs, reward=torch.zeros(4, 1), done=torch.zeros(4, 1, dtype=bool),
+                         terminated=torch.zeros(4, 1, dtype=bool), batch_size=[4])
+        out = loss(TensorDict(observation=obs, action=torch.zeros(4, 2), next=nxt, batch_size=[4]))
+        return out["loss_l2_actor"], out["loss_l2_value"]
+
+    def squares(net, biases):
+        return sum(float(p.pow(2).sum()) for name, p in net.named_parameters() if biases or name.endswith("weight"))
+
+    actor_term, critic_term = l2_terms()
+    assert actor_term.item() == pytest.approx(0.1 / 2 * squares(actor_net, biases=False), rel=1e-6)
+    assert critic_term.item() == pytest.approx(0.3 / 2 * squares(critic, biases=False), rel=1e-6)
+    (actor_term + critic_term).backward()
+    for net in (actor_net, critic):
+        for name, p in net.named_parameters():
+            expected = 0.1 if net is actor_net else 0.3
+            if name.endswith("weight"):
+                assert torch.allclose(p.grad, expected * p.detach()), name
+            else:
+                assert p.grad is None, name
+    actor_term, critic_term = l2_terms(l2_biases=True)
+    assert actor_term.item() == pytest.approx(0.1 / 2 * squares(actor_net, biases=True), rel=1e-6)
+    assert critic_term.item() > 0.3 / 2 * squares(critic, biases=False)
+
+
 # ---------------------------------------------------------------- replay memory
 
 

@@ -98,7 +98,8 @@ class DDPGAgent:
         self.actor = TensorDictSequential(deterministic, exploration(cfg, act_dim))
         self.loss = DDPGfDLoss(deterministic, ValueOperator(self.critic, in_keys=["observation", "action"]),
                                gamma=cfg.gamma, nstep_weight=cfg.nstep_weight, actor_l2=cfg.actor_l2,
-                               critic_l2=cfg.critic_l2, weights_mean=cfg.per_weights == "mean")
+                               critic_l2=cfg.critic_l2, l2_biases=cfg.l2_biases,
+                               weights_mean=cfg.per_weights == "mean")
         self.target_update = SoftUpdate(self.loss, tau=cfg.tau)
         self.actor_optimizer = torch.optim.Adam(self.policy.parameters(), lr=cfg.actor_lr)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr)

@@ -5,8 +5,10 @@ Terms, each sent to one network only:
   loss_value         (Q(s,a) - [r + γ (1-term) Q'(s', μ'(s'))])² (DDPGLoss)    -> critic
   loss_value_nstep   nstep_weight × the same on the n-step target of
                      transitions.py (γ^k in place of γ)                        -> critic
-  loss_l2_actor      actor_l2 / 2 × Σ θ_actor²  (= Adam weight decay actor_l2)  -> actor
-  loss_l2_value      critic_l2 / 2 × Σ θ_critic²                                -> critic
+  loss_l2_actor      actor_l2 / 2 × Σ W_actor²  (weight decay on the weights)  -> actor
+  loss_l2_value      critic_l2 / 2 × Σ W_critic²                               -> critic
+The L2 terms take the layers' weight matrices W, not their biases (the papers regularise the
+"weights", as rllab's DDPG does); l2_biases=True takes every parameter.
 Targets come from the target networks (delay_actor and delay_value), which
 SoftUpdate moves. A batch from the prioritized memory carries "priority_weight"
 w = (p^α / p_min^α)^-β, which weights the actor and both critic terms: by default as
@@ -26,11 +28,12 @@ __all__ = ["DDPGfDLoss"]
 
 class DDPGfDLoss(DDPGLoss):
     def __init__(self, actor_network, value_network, *, gamma: float, nstep_weight: float = 0.0,
-                 actor_l2: float = 0.0, critic_l2: float = 0.0, weights_mean: bool = False):
+                 actor_l2: float = 0.0, critic_l2: float = 0.0, l2_biases: bool = False,
+                 weights_mean: bool = False):
         super().__init__(actor_network, value_network, delay_actor=True, delay_value=True)
         self.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.nstep_weight, self.actor_l2, self.critic_l2 = nstep_weight, actor_l2, critic_l2
-        self.weights_mean = weights_mean
+        self.l2_biases, self.weights_mean = l2_biases, weights_mean
 
     @staticmethod
     def _nstep_view(batch: TensorDictBase) -> TensorDict:
@@ -41,9 +44,9 @@ class DDPGfDLoss(DDPGLoss):
         view["steps_to_next_obs"] = nstep["steps"]
         return view
 
-    @staticmethod
-    def _l2(params: TensorDictBase, weight: float) -> torch.Tensor:
-        return weight / 2 * sum(p.pow(2).sum() for p in params.values(True, True))
+    def _l2(self, params: TensorDictBase, weight: float) -> torch.Tensor:
+        return weight / 2 * sum(p.pow(2).sum() for key, p in params.items(True, True)
+                                if self.l2_biases or key[-1] == "weight")
 
     def forward(self, batch: TensorDictBase) -> TensorDict:
         out = super().forward(batch)
