@@ -602,6 +602,28 @@ def test_the_printed_resume_command_names_any_run_folder_as_hydra_reads_it_back(
     assert override.value() == folder  # not a sweep over the ',' nor a parse error at the '('
 
 
+def test_a_run_extended_past_an_end_off_the_evaluation_schedule_goes_on_as_one_run(tmp_path):
+    """Ended at 3 with eval.every=2, its last evaluation is off the schedule: extended to 4, the run samples,
+    learns and evaluates at 4 as a run asked for 4 at once does, and keeps its evaluation at 3 beside."""
+    args = ["algo=npg", "eval.every=2", *[a for a in TINY if not a.startswith("eval.every")]]
+    short, whole = tmp_path / "short", tmp_path / "whole"
+    Experiment(composed(*args, "iterations=3"), short).run()
+    extended = Experiment(composed(*args, "iterations=4", "resume=true"), short).run()
+    at_once = Experiment(composed(*args, "iterations=4"), whole).run()
+
+    def without_eval_at_3(files: dict) -> dict:
+        return {name: (b"".join(line for line in data.splitlines(keepends=True) if not line.startswith(b"3,"))
+                       if name.startswith("eval/") else data) for name, data in files.items()}
+
+    assert metrics(short) != metrics(whole) and without_eval_at_3(metrics(short)) == metrics(whole)
+    assert [line.split(",")[0] for line in (short / "metrics/scalars/eval/return.csv").read_text().split()] == \
+        ["0", "2", "3", "4"]
+    a, b = (torch.load(r / "policy.pt", weights_only=True)["state_dict"] for r in (short, whole))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert {k: v for k, v in extended.items() if k != "wall_time_s"} == {k: v for k, v in at_once.items()
+                                                                         if k != "wall_time_s"}
+
+
 @needs_shared
 def test_killed_run_resumes_to_the_same_end(tmp_path):
     """SIGKILL after the second checkpoint; resume=true ends with the uninterrupted run's metrics and policy."""

@@ -14,9 +14,9 @@ resume=true continues from the latest checkpoint, starts afresh in a folder
 without one, and returns the saved summary, doing nothing, of a run that already
 ended at the requested iteration (and was not resumed for another length since):
 a re-run sweep skips finished runs. A run resumed with a larger `iterations`
-continues exactly; it keeps the evaluation its
-shorter run ended with, so where that end was not a multiple of `eval.every` its
-later evaluations draw other episodes than a run asked for the full length at once.
+continues exactly as a run asked for the full length at once; it keeps the
+evaluation its shorter run ended with (off the `eval.every` schedule, that one
+draws from copies of the generators).
 A smaller `iterations` than the run has reached is refused.
 """
 
@@ -300,7 +300,17 @@ class Experiment:
         return stats
 
     def _evaluate(self) -> dict:
-        stats = evaluate(self.eval_env, self.agent.actor, self.cfg.eval.episodes)
+        """The mean policy's success on eval.episodes fresh episodes. An evaluation off the eval.every schedule
+        (at a last iteration that is not a multiple of it) draws from copies of the generators, torch's and the
+        eval env's, so that a run extended past that end goes on as one asked for the full length at once."""
+        every = self.cfg.eval.every
+        if self.iteration == 0 or (every > 0 and self.iteration % every == 0):
+            stats = evaluate(self.eval_env, self.agent.actor, self.cfg.eval.episodes)
+        else:
+            eval_env_rng = self.eval_env.rng_state()
+            with torch.random.fork_rng(devices=[]):
+                stats = evaluate(self.eval_env, self.agent.actor, self.cfg.eval.episodes)
+            self.eval_env.set_rng_state(eval_env_rng)
         return {"eval/success_rate": stats.success_rate, "eval/return": stats.mean_return}
 
     def _record(self, metrics: dict) -> None:
