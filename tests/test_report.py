@@ -155,6 +155,28 @@ def test_a_summary_without_the_mean_policys_n_shows_it_unknown_not_never(tmp_pat
     assert row.n == [30.0] and row.n_eval == [] and np.isnan(median(row.n_eval))  # "–", not ∞
 
 
+def test_behaviour_cloning_alone_has_no_n_and_both_tables_list_methods_in_one_order(tmp_path):
+    from dexrl.report.table import table_rows, to_markdown
+
+    bc = write_run(tmp_path, "door", "bc", "shaped", 0, evals=[1.0], final_success=1.0)
+    config = json.loads((bc / "config.json").read_text())
+    (bc / "config.json").write_text(json.dumps({**config, "algo": {"name": "bc", "rl": False}}))
+    summary = json.loads((bc / "summary.json").read_text())
+    (bc / "summary.json").write_text(json.dumps({**summary, "iterations": 0}))  # as dexrl writes it for BC
+    for algo, reward, n in (("ddpg", "shaped", None), ("npg", "shaped", 146), ("dapg", "sparse", 40)):
+        write_run(tmp_path, "door", algo, reward, 0, n=n)
+    rows = table_rows([read_run(run) for run in sorted(tmp_path.glob("*/seed0"))])
+    bc_row = next(r for r in rows if r.algo == "bc")
+    assert bc_row.seeds == [0] and bc_row.n == bc_row.n_eval == bc_row.hours == [] and bc_row.final_success == [1.0]
+    md = to_markdown(rows)
+    assert "| BC (sh) | – | – |" in md and "| door | BC (sh) | 1 | – | – | 1.00 | 0 | – |" in md  # not ∞: no RL
+    first, second = md.split("| Task | Method |")
+    order = ["DAPG (sp)", "NPG (sh)", "BC (sh)", "DDPG (sh)"]
+    assert [line.split(" | ")[0][2:] for line in first.splitlines() if line.startswith("| ") and "N |" not in line] \
+        == order
+    assert [line.split(" | ")[1] for line in second.splitlines()[2:]] == order
+
+
 def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
     result, out = report
     reasons = {s.path.parts[-2]: s.reason for s in result.skipped}

@@ -1,8 +1,9 @@
 """Table I: iterations N to 90 % success and robot hours, per task x algorithm x reward, over seeds.
 
 N is each finished run's iterations_to_90 (the first iteration whose own sampled
-trajectories succeed at least 90 % of the time), ∞ if it never got there; a
-method's N is the median over its seeds, with the spread min–max. Robot hours
+trajectories succeed at least 90 % of the time), ∞ if it never got there, – for
+a run that made no RL iteration (behaviour cloning alone); a method's N is the
+median over its seeds, with the spread min–max. Robot hours
 are N x trajectories_per_iter x horizon x 0.01 s / 3600 (0.01 s: one control
 step, frame skip 5 of 2 ms).
 """
@@ -93,15 +94,23 @@ def table_rows(runs: list[Run]) -> list[Row]:
             continue
         s = run.summary
         row.seeds.append(run.seed)
+        if isinstance(s.get("final_success_rate"), (int, float)):
+            row.final_success.append(float(s["final_success_rate"]))
+        if s.get("iterations") == 0:  # BC alone: no RL iteration, so no N (not ∞: it did not try)
+            continue
         row.n.append(_n(s["iterations_to_90"]))
         if "iterations_to_90_eval" in s:  # null: never; absent (a summary not from dexrl): not known
             row.n_eval.append(_n(s["iterations_to_90_eval"]))
         row.hours.append(robot_hours(row.n[-1], s["trajectories_per_iter"], s["horizon"]))
-        if isinstance(s.get("final_success_rate"), (int, float)):
-            row.final_success.append(float(s["final_success_rate"]))
     order = {t: i for i, t in enumerate(TASK_ORDER)}
-    return sorted(rows.values(), key=lambda r: (order.get(r.task, len(order)), r.task, r.algo, r.reward,
-                                                not r.paper_demos, r.demos, r.variant))
+    return sorted(rows.values(), key=lambda r: (order.get(r.task, len(order)), r.task, *method_order(r)))
+
+
+def method_order(row: "Row") -> tuple:
+    """Methods in ALGO_LABELS' order (DAPG's, NPG, BC, BC+RL, DDPG, DDPGfD), the paper's demos first."""
+    algos = list(ALGO_LABELS)
+    position = algos.index(row.algo) if row.algo in algos else len(algos)
+    return position, row.algo, row.reward, not row.paper_demos, row.demos, row.variant
 
 
 def fmt(x: float, digits: int = 0) -> str:
@@ -124,14 +133,12 @@ def n_cell(row: Row) -> str:
 def to_markdown(rows: list[Row]) -> str:
     """Table I with one line per method and an N and Hours column per task (the paper's table, transposed:
     a sweep of many variants stays readable), then one line per task x method with each seed's N."""
-    algo_order = {a: i for i, a in enumerate(ALGO_LABELS)}
-    methods = sorted({(algo_order.get(r.algo, len(algo_order)), r.algo, r.reward, not r.paper_demos, r.demos,
-                       r.variant, r.method) for r in rows})  # the paper's demos first
+    methods = sorted({(*method_order(r), r.method) for r in rows})
     tasks = list(dict.fromkeys(r.task for r in rows))
     cell = {(r.task, r.algo, r.reward, r.demos, r.variant): r for r in rows}  # not by label: labels may coincide
     lines = ["# Table I: iterations N to 90 % success and robot hours", "",
              "N: median over seeds (min–max) of the first iteration whose sampled trajectories succeed at least "
-             "90 % of the time; ∞: never. Hours: N × trajectories × horizon × 0.01 s / 3600.", ""]
+             "90 % of the time; ∞: never; –: no RL iteration (BC alone). Hours: N × trajectories × horizon × 0.01 s / 3600.", ""]
     header = ["Method"] + [f"{task} {col}" for task in tasks for col in ("N", "Hours")]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, algo, reward, _, demos, variant, method in methods:
