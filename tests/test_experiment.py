@@ -448,6 +448,23 @@ def test_a_write_cut_short_leaves_the_old_file_whole(tmp_path):
 
 
 @needs_shared
+def test_a_run_whose_demo_file_was_made_again_is_refused_on_resume_and_goes_on_with_its_own(tmp_path):
+    from dexrl.demos import load_demos, save_demos
+
+    demos, path, run = load_demos(DOOR_DEMOS, "door"), tmp_path / "door-demos.hdf5", tmp_path / "run"
+    save_demos(path, demos[:5], "door")
+    args = ["algo=dapg", "checkpoint_every=1", *TINY, f"demos.path={path}"]
+    Experiment(composed(*args, "iterations=1"), run).run()
+    save_demos(path, demos[:4], "door")  # the same file name, other demos
+    with pytest.raises(RunRefused, match=re.escape(f"resume=true in {run}, but the demos in {path} are not those "
+                                                   "the run trained on (their contents' SHA-256 ")):
+        Experiment(composed(*args, "iterations=2", "resume=true"), run)
+    assert latest_checkpoint(run / "checkpoints").name == "iter_000001.pt"  # nothing done, nothing lost
+    save_demos(path, demos[:5], "door")  # written again with its own demos: their contents are what counts
+    assert Experiment(composed(*args, "iterations=2", "resume=true"), run).run()["iterations"] == 2
+
+
+@needs_shared
 def test_a_run_whose_config_file_is_unreadable_is_refused_by_name_on_resume(tmp_path):
     base = ["algo=npg", "checkpoint_every=1", *TINY]
     Experiment(composed(*base, "iterations=1"), tmp_path / "run").run()

@@ -1,5 +1,6 @@
 """Demonstrations: readers (hand_dapg pickles, dexrl and Minari HDF5), writers, replay, expert generation."""
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -119,9 +120,29 @@ def check_replayable(demos: list[dict], source, task: str) -> None:
                          f"expected {', '.join(needed)} in infos or init_state_dict)")
 
 
+def demos_fingerprint(demos: list[dict]) -> str:
+    """The SHA-256 of the demos' contents as loaded (every array's name, dtype, shape and bytes): a resumed run
+    checks that it goes on with the demos it started with, wherever and in whatever format they are stored."""
+    digest = hashlib.sha256()
+
+    def add(name: str, value) -> None:
+        if isinstance(value, dict):
+            for key in sorted(value):
+                add(f"{name}/{key}", value[key])
+            return
+        array = np.ascontiguousarray(np.asarray(value if value is not None else np.zeros(0)))
+        digest.update(f"{name}:{array.dtype.str}:{array.shape};".encode())
+        digest.update(repr(value).encode() if array.dtype == object else array.tobytes())  # not its pointers
+
+    for i, demo in enumerate(demos):
+        add(str(i), demo)
+    return digest.hexdigest()
+
+
 __all__ = [
     "DatasetNotFoundError",
     "check_replayable",
+    "demos_fingerprint",
     "demo_file_attrs",
     "expert_demos_file",
     "find_minari_dataset",

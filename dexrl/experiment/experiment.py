@@ -36,7 +36,7 @@ from tqdm import tqdm
 from .._errors import first_line
 from ..algorithms import algorithm_checks, build_agent
 from ..collectors import EpisodeSampler, EpisodeStats, episode_stats
-from ..demos import HDF5_SUFFIXES, check_replayable, expert_demos_file, load_demos
+from ..demos import HDF5_SUFFIXES, check_replayable, demos_fingerprint, expert_demos_file, load_demos
 from ..demos.minari import is_dataset_id
 from ..envs import REWARDS, TASKS, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, one_of, refuse_bad_values, saved_demos_name,
@@ -192,6 +192,7 @@ class Experiment:
         torch.set_flush_denormal(True)
         torch.manual_seed(cfg.seed)
         self.demos = self._load_demos()
+        self.demos_sha256 = None if self.demos is None else demos_fingerprint(self.demos)
         task = cfg.task
         num_envs = cfg.num_envs or cfg.trajectories_per_iter
         options = dict(threads=cfg.threads, mass_scale=task.mass_scale, size_scale=task.size_scale)
@@ -277,9 +278,17 @@ class Experiment:
             "agent": self.agent.state_dict(), "torch_rng": torch.get_rng_state(),
             "env_rng": self.env.rng_state(), "eval_env_rng": self.eval_env.rng_state(),
             "wandb_id": self.log.wandb_id, "update_threads": self.update_threads,
+            "demos_sha256": self.demos_sha256,
         }
 
     def _restore(self, state: dict) -> Optional[str]:
+        trained_on = state.get("demos_sha256")  # None: no demos, or a checkpoint from before 2026-12-21
+        if trained_on is not None and trained_on != self.demos_sha256:
+            found = (self.demos_sha256 or "none")[:12]
+            raise RunRefused(f"resume=true in {self.run_dir}, but the demos in {self.cfg.demos.path} are not those "
+                             f"the run trained on (their contents' SHA-256 {found}..., the run's {trained_on[:12]}...: "
+                             "the file was made again or replaced since): put back the file it trained on, or start "
+                             "a new run in another folder")
         self.iteration, self.env_steps, self.wall_time = state["iteration"], state["env_steps"], state["wall_time"]
         self.history, self.started = state["history"], state["started"]
         self.agent.load_state_dict(state["agent"])
