@@ -177,6 +177,18 @@ def test_behaviour_cloning_alone_has_no_n_and_both_tables_list_methods_in_one_or
     assert [line.split(" | ")[1] for line in second.splitlines()[2:]] == order
 
 
+def test_a_run_read_from_hydras_config_for_want_of_its_own_says_so(tmp_path):
+    run = write_run(tmp_path, "door", "dapg", "sparse", 0, n=30)
+    (run / ".hydra").mkdir()
+    (run / ".hydra" / "config.yaml").write_text("task: {name: door}\nalgo: {name: dapg, bc_epochs: 2}\n"
+                                                "reward: {type: sparse}\nseed: 0\n")
+    (run / "config.json").write_text('{"task": {"name": "do')  # cut short
+    read = read_run(run)
+    assert read.config["algo"]["bc_epochs"] == 2 and read.warnings == [
+        "config: config.json is unreadable (Unterminated string starting at: line 1 column 19 (char 18)); "
+        "its settings are read from .hydra/config.yaml"]
+
+
 def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
     result, out = report
     reasons = {s.path.parts[-2]: s.reason for s in result.skipped}

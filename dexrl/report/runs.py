@@ -175,7 +175,7 @@ def _is_count(x) -> bool:
 
 
 def _read_config(path: Path) -> tuple[Optional[dict], str]:
-    """The run's config (config.json, else Hydra's .hydra/config.yaml), or None and why not."""
+    """The run's config (config.json, else Hydra's .hydra/config.yaml), or None; and what was wrong on the way."""
     problems = []
     for name in CONFIG_FILES:
         file = path / name
@@ -188,7 +188,7 @@ def _read_config(path: Path) -> tuple[Optional[dict], str]:
             problems.append(f"{name} is unreadable ({first_line(e)})")
             continue
         if isinstance(config, dict):
-            return config, ""
+            return config, "; ".join(problems)
         problems.append(f"{name} is not a mapping")
     return None, "; ".join(problems) or f"no {' or '.join(CONFIG_FILES)}"
 
@@ -249,9 +249,13 @@ def read_run(path: Path) -> Union[Run, Skipped]:
         return Skipped(path, f"its {', '.join(malformed)} is not a name (seed: an integer >= 0)")
     files = _run_files(path)
     if summary is None and not files:
-        return Skipped(path, "never started: no config.json, metrics or checkpoints (refused at start?)")
+        return Skipped(path, "never started: no config.json, metrics or checkpoints (refused at start, or stopped "
+                             "before its first checkpoint: run it again)")
     scalars = path / "metrics" / "scalars"
-    warnings = [] if config is not None else [f"config: {why}"]
+    if config is None:
+        warnings = [f"config: {why}"]
+    else:  # read from .hydra/config.yaml, which Hydra writes again for every job that uses the folder
+        warnings = [f"config: {why}; its settings are read from .hydra/config.yaml"] if why else []
     curves = {}
     for name in CURVES:
         curves[name], dropped = read_scalars(scalars / f"{name}.csv")
