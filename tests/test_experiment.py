@@ -606,7 +606,8 @@ def test_a_run_stopped_before_its_first_checkpoint_says_so(tmp_path, capsys):
     from dexrl.cli.train import _stopped
 
     assert _stopped(tmp_path, "interrupted", 130) == 130
-    assert capsys.readouterr().err == "dexrl: interrupted; it had no checkpoint yet\n"
+    assert capsys.readouterr().err == ("dexrl: interrupted; it had no checkpoint yet: the same command starts it "
+                                       "afresh\n")
 
 
 @pytest.mark.parametrize("folder", ["/tmp/runs/seed0", "/home/me/dexrl (copy)/runs,1", "/x/it's=[1]#", "/a\\b"])
