@@ -54,8 +54,11 @@ def _main(cfg) -> dict:
 
 def _stopped(run_dir: Path, what: str, code: int) -> int:
     latest = latest_checkpoint(run_dir / CHECKPOINT_DIR)
-    kept = (f"its latest checkpoint, of iteration {checkpoint_iteration(latest)}, is {latest}: "
-            f"`{resume_command(run_dir)}` continues from there" if latest is not None else "it had no checkpoint yet: the same command starts it afresh")
+    if latest is None:
+        kept = "it had no checkpoint yet: the same command starts it afresh"
+    else:
+        kept = (f"its latest checkpoint, of iteration {checkpoint_iteration(latest)}, is {latest}: "
+                f"`{resume_command(run_dir)}` continues from there")
     print(f"dexrl: {what}; {kept}", file=sys.stderr)
     return code
 

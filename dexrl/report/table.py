@@ -138,7 +138,8 @@ def to_markdown(rows: list[Row]) -> str:
     cell = {(r.task, r.algo, r.reward, r.demos, r.variant): r for r in rows}  # not by label: labels may coincide
     lines = ["# Table I: iterations N to 90 % success and robot hours", "",
              "N: median over seeds (min–max) of the first iteration whose sampled trajectories succeed at least "
-             "90 % of the time; ∞: never; –: no RL iteration (BC alone). Hours: N × trajectories × horizon × 0.01 s / 3600.", ""]
+             "90 % of the time; ∞: never; –: no RL iteration (BC alone). "
+             "Hours: N × trajectories × horizon × 0.01 s / 3600.", ""]
     header = ["Method"] + [f"{task} {col}" for task in tasks for col in ("N", "Hours")]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, algo, reward, _, demos, variant, method in methods:
