@@ -45,7 +45,11 @@ class PickleLoadError(ValueError):
 
 
 class ForbiddenGlobalError(PickleLoadError):
-    """The pickle references a global that is not on the allowlist."""
+    """The pickle references a global that is not on the allowlist (``module``, ``name``)."""
+
+    def __init__(self, message: str, module: str = "", name: str = ""):
+        super().__init__(message)
+        self.module, self.name = module, name
 
 
 class RestrictedUnpickler(pickle._Unpickler):
@@ -78,7 +82,7 @@ class RestrictedUnpickler(pickle._Unpickler):
         except KeyError:
             raise ForbiddenGlobalError(
                 f"{self._source}: refusing to load global {module}.{name}; "
-                f"this loader only allows {_describe(self._allowed)}"
+                f"this loader only allows {_describe(self._allowed)}", module, name
             ) from None
 
     def load_build(self) -> None:
@@ -137,7 +141,10 @@ def load_stream(
             raise
         raise type(exc)(f"{source}: {exc}") from exc
     except Exception as exc:  # truncated/corrupt streams raise many exception types
-        reason = f"{type(exc).__name__}: {one_line(exc)}"  # one line: messages reach the CLI's one-line errors
+        if isinstance(exc, EOFError) and not str(exc):
+            reason = "the file ends inside it"
+        else:  # one line: messages reach the CLI's one-line errors
+            reason = f"{type(exc).__name__}: {one_line(exc)}"
         raise PickleLoadError(f"{source}: truncated or corrupt pickle ({reason})") from exc
 
 

@@ -54,8 +54,16 @@ def test_missing_file(tmp_path, loader, _):
 def test_truncated_file(tmp_path, loader, real):
     bad = tmp_path / "door-truncated.pickle"
     bad.write_bytes(real.read_bytes()[:1000])
-    with pytest.raises(ValueError, match=r"door-truncated\.pickle.*truncated"):
+    with pytest.raises(ValueError, match=r"door-truncated\.pickle: truncated or corrupt pickle "
+                                         r"\(the file ends inside it\)"):
         loader(bad)
+
+
+@needs_shared
+def test_a_released_policy_given_as_demos_is_named_a_policy():
+    with pytest.raises(ValueError, match=r"door-v0\.pickle is an mjrl pickle \(mjrl\.policies\.gaussian_mlp\.MLP\), "
+                                         r"not demonstrations: a policy goes to policy="):
+        load_hand_dapg_demos(expert("door"))
 
 
 def test_empty_demo_file(tmp_path):

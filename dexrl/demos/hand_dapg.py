@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from dexrl._safe_pickle import NUMPY_GLOBALS, PickleLoadError, load_restricted
+from dexrl._safe_pickle import NUMPY_GLOBALS, ForbiddenGlobalError, PickleLoadError, load_restricted
 
 __all__ = ["load_hand_dapg_demos"]
 
@@ -24,7 +24,13 @@ def load_hand_dapg_demos(path: str | Path) -> list[dict[str, Any]]:
     corrupt, truncated, or not laid out like this.
     """
     path = Path(path)
-    demos = load_restricted(path, NUMPY_GLOBALS, encoding="latin1", what="hand_dapg demo pickle")
+    try:
+        demos = load_restricted(path, NUMPY_GLOBALS, encoding="latin1", what="hand_dapg demo pickle")
+    except ForbiddenGlobalError as e:
+        if e.module.startswith("mjrl."):  # a released policy (mjrl.policies.gaussian_mlp.MLP) given as demos
+            raise PickleLoadError(f"{path} is an mjrl pickle ({e.module}.{e.name}), not demonstrations: a policy "
+                                  "goes to policy= (dexrl-eval, dexrl-demos generate)") from None
+        raise
 
     def bad(expected: str) -> PickleLoadError:
         return PickleLoadError(f"{path}: not a hand_dapg demo pickle: expected {expected}")
