@@ -105,6 +105,12 @@ def test_help_gives_the_usage_and_the_groups_each_command_reads(tmp_path):
     assert "algo:" not in evaluation.stdout  # eval reads no algo
 
 
+def test_a_required_value_left_out_is_named_with_how_to_give_it(tmp_path):
+    for command, key in (("eval", "policy"), ("demos", "path")):
+        p = dexrl_command(command, *(["replay"] if command == "demos" else []), "task=door", cwd=tmp_path)
+        assert p.returncode == 2 and f"error: {key} is required: give it on the command line ({key}=...)" in p.stderr
+
+
 def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):
     p = dexrl_command("demos", "replya", cwd=tmp_path)
     assert p.returncode == 2 and "expected a command (replay, generate), got 'replya'" in p.stderr

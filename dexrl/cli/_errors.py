@@ -8,7 +8,7 @@ import traceback
 from pathlib import Path
 from typing import Optional
 
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 
 from .._errors import first_line
 from ..run_folder import FAILURE_FILE, RunRefused
@@ -69,6 +69,8 @@ def friendly_errors(prog: str):
             except Exception as e:
                 message = str(e.args[0]) if isinstance(e, KeyError) and e.args else first_line(e)
                 message = message or type(e).__name__
+                if isinstance(e, MissingMandatoryValue) and e.full_key:  # a key the config leaves to the user
+                    message = f"{e.full_key} is required: give it on the command line ({e.full_key}=...)"
                 if failure is not None:
                     if not isinstance(e, RunRefused):
                         failure.parent.mkdir(parents=True, exist_ok=True)
