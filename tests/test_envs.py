@@ -354,8 +354,10 @@ def test_mass_and_size_variations():
     # a heavier ball falls the same but weighs more on the table: the sim still steps
     td = env.rand_step(env.reset())
     assert torch.isfinite(td["next", "observation"]).all()
-    with pytest.raises(ValueError, match="mass_scale must be positive"):
+    with pytest.raises(ValueError, match=r"mass_scale must be a positive number, got -1$"):
         make_env("relocate", mass_scale=-1)
+    with pytest.raises(ValueError, match=r"mass_scale must be positive with low <= high, got \[0, 2\]$"):
+        make_env("relocate", mass_scale=[0, 2])
     with pytest.raises(ValueError, match="size_scale must be a number or"):
         make_env("relocate", size_scale="big")
 

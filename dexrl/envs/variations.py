@@ -35,7 +35,8 @@ def parse_scale(name: str, value: Scale) -> tuple[float, float]:
             raise ValueError(f"{name} must be a number or [low, high], got {value!r}")
         low, high = map(float, pair)
     if not (np.isfinite(low) and np.isfinite(high) and 0.0 < low <= high):
-        raise ValueError(f"{name} must be positive with low <= high, got {value!r}")
+        expected = "a positive number" if _is_number(value) else "positive with low <= high"
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
     return low, high
 
 
