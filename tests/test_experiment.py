@@ -448,7 +448,7 @@ def test_a_write_cut_short_leaves_the_old_file_whole(tmp_path):
 
 
 @needs_shared
-def test_a_run_whose_demo_file_was_made_again_is_refused_on_resume_and_goes_on_with_its_own(tmp_path):
+def test_a_run_whose_demo_file_was_made_again_is_refused_on_resume_and_goes_on_with_its_own_anywhere(tmp_path):
     from dexrl.demos import load_demos, save_demos
 
     demos, path, run = load_demos(DOOR_DEMOS, "door"), tmp_path / "door-demos.hdf5", tmp_path / "run"
@@ -462,6 +462,23 @@ def test_a_run_whose_demo_file_was_made_again_is_refused_on_resume_and_goes_on_w
     assert latest_checkpoint(run / "checkpoints").name == "iter_000001.pt"  # nothing done, nothing lost
     save_demos(path, demos[:5], "door")  # written again with its own demos: their contents are what counts
     assert Experiment(composed(*args, "iterations=2", "resume=true"), run).run()["iterations"] == 2
+    moved = tmp_path / "elsewhere" / "door.hdf5"  # the same demos in another place (a cluster's data folder)
+    moved.parent.mkdir()
+    path.rename(moved)
+    again = Experiment(composed(*args, "iterations=3", "resume=true", f"demos.path={moved}"), run).run()
+    assert again["iterations"] == 3 and json.loads((run / "config.json").read_text())["demos"]["path"] == str(moved)
+    with pytest.raises(RunRefused, match=r"differs from the saved one in: seed \(only iterations, progress, resume, "
+                                         r"threads may change, and demos.path to the same demos; "):
+        Experiment(composed(*args, "iterations=4", "resume=true", "seed=3", f"demos.path={moved}"), run)
+    latest = latest_checkpoint(run / "checkpoints")
+    state = load_checkpoint(latest)
+    del state["demos_sha256"]  # as dexrl wrote checkpoints before it recorded the demos' contents
+    torch.save(state, latest)
+    path.write_bytes(moved.read_bytes())
+    with pytest.raises(RunRefused, match=r"differs from the saved one in: demos.path \(a checkpoint from before"):
+        Experiment(composed(*args, "iterations=4", "resume=true", f"demos.path={path}"), run).run()
+    resumed = Experiment(composed(*args, "iterations=4", "resume=true", f"demos.path={moved}"), run)
+    assert resumed.run()["iterations"] == 4
 
 
 @needs_shared

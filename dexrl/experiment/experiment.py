@@ -54,6 +54,8 @@ SUCCESS_GOAL = 0.9
 LOCK_ATTEMPTS = 5  # tries, 0.1 s apart, to lock a run folder before refusing it
 # threads: MuJoCo's results do not depend on it, and the update keeps the torch threads the run started with
 RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress", "threads"})
+# where the demos are may change too, if their contents do not: a checkpoint records their SHA-256
+MOVABLE = frozenset({"demos.path"})
 NUMERIC_PACKAGES = ("mujoco", "torch", "torchrl", "tensordict", "numpy")  # what a run's numbers depend on
 
 
@@ -154,6 +156,7 @@ class Experiment:
         if not cfg.algo.reads_demos():  # the demos group's default is irrelevant: record that there were none
             cfg = replace(cfg, demos=DemosConfig(name="none", source="none"))
         self.cfg, self.run_dir = cfg, Path(run_dir)
+        self._moved: list[str] = []  # settings that may change on resume if what they point at does not
         self.checkpoint_dir = self.run_dir / CHECKPOINT_DIR
         resume_from = latest_checkpoint(self.checkpoint_dir)
         if resume_from is not None and not cfg.resume:
@@ -238,12 +241,14 @@ class Experiment:
             saved["demos"] = now["demos"]
         elif isinstance(saved.get("demos"), dict):  # saved before demos.name existed
             saved["demos"]["name"] = saved_demos_name(saved["demos"])
-        free = RESUMABLE_CHANGES
-        changed = [k for k in _changed_keys(saved, now) if k not in free]
+        differs = _changed_keys(saved, now)
+        changed = [k for k in differs if k not in RESUMABLE_CHANGES | MOVABLE]
+        self._moved = [k for k in differs if k in MOVABLE]
         if changed:
             raise RunRefused(f"resume=true in {self.run_dir}, but the config differs from the saved one in: "
-                             f"{', '.join(changed)} (only {', '.join(sorted(free))} may change; in a sweep, jobs "
-                             "that differ only there share a folder: give them hydra.sweep.subdir=...)")
+                             f"{', '.join(changed)} (only {', '.join(sorted(RESUMABLE_CHANGES))} may change, and "
+                             "demos.path to the same demos; in a sweep, jobs that differ only there share a folder: "
+                             "give them hydra.sweep.subdir=...)")
         return saved
 
     def _finished_summary(self) -> Optional[dict]:
@@ -283,6 +288,10 @@ class Experiment:
 
     def _restore(self, state: dict) -> Optional[str]:
         trained_on = state.get("demos_sha256")  # None: no demos, or a checkpoint from before 2026-12-21
+        if trained_on is None and self._moved:  # no record of the contents: the demos must not have moved
+            raise RunRefused(f"resume=true in {self.run_dir}, but the config differs from the saved one in: "
+                             f"{', '.join(self._moved)} (a checkpoint from before dexrl recorded the demos' "
+                             "contents: give the path the run started with)")
         if trained_on is not None and trained_on != self.demos_sha256:
             found = (self.demos_sha256 or "none")[:12]
             raise RunRefused(f"resume=true in {self.run_dir}, but the demos in {self.cfg.demos.path} are not those "
