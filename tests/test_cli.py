@@ -86,8 +86,6 @@ def test_eval_refuses_bad_policies_clearly(tmp_path):
     task = dexrl_command("eval", "task=drawer", f"policy={expert('door')}", cwd=tmp_path)
     assert task.returncode != 0
     assert "Could not find 'task/drawer'" in task.stderr and "Available options in 'task'" in task.stderr
-    mandatory = dexrl_command("eval", "task=door", cwd=tmp_path)
-    assert mandatory.returncode == 2 and "missing mandatory value: policy" in mandatory.stderr
     assert not list(tmp_path.glob("outputs/eval/*/*/episodes.json"))
 
 
@@ -109,6 +107,7 @@ def test_a_required_value_left_out_is_named_with_how_to_give_it(tmp_path):
     for command, key in (("eval", "policy"), ("demos", "path")):
         p = dexrl_command(command, *(["replay"] if command == "demos" else []), "task=door", cwd=tmp_path)
         assert p.returncode == 2 and f"error: {key} is required: give it on the command line ({key}=...)" in p.stderr
+    assert not list(tmp_path.glob("outputs/eval/*/*/episodes.json"))
 
 
 def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):
