@@ -169,12 +169,17 @@ def test_behaviour_cloning_alone_has_no_n_and_both_tables_list_methods_in_one_or
     bc_row = next(r for r in rows if r.algo == "bc")
     assert bc_row.seeds == [0] and bc_row.n == bc_row.n_eval == bc_row.hours == [] and bc_row.final_success == [1.0]
     md = to_markdown(rows)
-    assert "| BC (sh) | – | – |" in md and "| door | BC (sh) | 1 | – | – | 1.00 | 0 | – |" in md  # not ∞: no RL
+    assert "| BC (sh) | – | – |" in md  # not ∞: it made no RL iteration
+    assert "| door | BC (sh) | 1 | – | – | 1.00 | 0 | – |" in md
     first, second = md.split("| Task | Method |")
     order = ["DAPG (sp)", "NPG (sh)", "BC (sh)", "DDPG (sh)"]
     assert [line.split(" | ")[0][2:] for line in first.splitlines() if line.startswith("| ") and "N |" not in line] \
         == order
     assert [line.split(" | ")[1] for line in second.splitlines()[2:]] == order
+    write_report([tmp_path], tmp_path / "report")
+    html = (tmp_path / "report" / "report.html").read_text()
+    assert re.search(r"<tr><td>BC \(sh\)</td><td>door</td><td>0</td><td><span class=\"finished\">finished</span></td>"
+                     r"<td>0 / 0</td><td>–</td>", html)  # its run's N too
 
 
 def test_a_run_read_from_hydras_config_for_want_of_its_own_says_so(tmp_path):

@@ -9,7 +9,7 @@ from pathlib import Path
 from .._errors import first_line
 from .evaluations import Evaluation
 from .runs import Run, Skipped, run_counts
-from .table import Row, fmt, median, method_label, n_cell
+from .table import Row, fmt, median, method_label, n_cell, run_n
 
 MAX_INLINE_VIDEO_BYTES = 20_000_000  # larger videos are linked, not inlined
 STYLE = """
@@ -75,7 +75,7 @@ def _run_row(run: Run) -> list[str]:
               f'<span class="in-progress">{"interrupted" if run.interrupted else "in progress"}</span> '
               f'(last written {_when(run.updated)}{"; resume=true continues it" if run.interrupted else ""})')
     planned = run.iterations_planned
-    n = "–" if not run.finished else fmt(float("inf") if s["iterations_to_90"] is None else s["iterations_to_90"])
+    n = fmt(run_n(s)) if run.finished else "–"
     config = escape(json.dumps(run.config, indent=1, default=str)) if run.config else "(no readable config)"
     notes = "".join(f'<div class="warning">{escape(w)}</div>' for w in run.warnings)
     videos = "".join(_video(v) for v in run.videos)

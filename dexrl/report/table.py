@@ -48,6 +48,11 @@ def _n(value) -> float:
     return math.inf if value is None else float(value)
 
 
+def run_n(summary: dict) -> float:
+    """A finished run's N: ∞ if it never got there, nan (shown –) if it made no RL iteration (BC alone)."""
+    return math.nan if summary.get("iterations") == 0 else _n(summary["iterations_to_90"])
+
+
 def median(values: list[float]) -> float:
     """The median (∞ counts as a value), nan for none."""
     return statistics.median(values) if values else math.nan
@@ -96,9 +101,9 @@ def table_rows(runs: list[Run]) -> list[Row]:
         row.seeds.append(run.seed)
         if isinstance(s.get("final_success_rate"), (int, float)):
             row.final_success.append(float(s["final_success_rate"]))
-        if s.get("iterations") == 0:  # BC alone: no RL iteration, so no N (not ∞: it did not try)
+        if math.isnan(run_n(s)):  # BC alone: no RL iteration, so no N (not ∞: it did not try)
             continue
-        row.n.append(_n(s["iterations_to_90"]))
+        row.n.append(run_n(s))
         if "iterations_to_90_eval" in s:  # null: never; absent (a summary not from dexrl): not known
             row.n_eval.append(_n(s["iterations_to_90_eval"]))
         row.hours.append(robot_hours(row.n[-1], s["trajectories_per_iter"], s["horizon"]))
