@@ -11,6 +11,7 @@ overall, and gradient steps per second for the off-policy methods.
 
     python bench/reproduce.py door-dapg-shaped                 # seeds 0 1 2, 50 iterations
     python bench/reproduce.py door-ddpg --out outputs/bench/ddpg_door -- algo.update_to_data=0.01 threads=1
+        (docs/results.md's DDPG runs also had algo.l2_biases=true: they were made before it was false)
     python bench/reproduce.py door-dapg-sparse --seeds 0 --iterations 2 -- trajectories_per_iter=4 num_envs=4
     python bench/reproduce.py hammer-dapg-sparse              # makes the expert demos first, if missing
 

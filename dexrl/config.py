@@ -131,6 +131,7 @@ class PolicyGradientConfig:
 
     # the run's top-level settings that change what this family learns (the report tells runs apart by them)
     run_settings: ClassVar[tuple[str, ...]] = ("trajectories_per_iter",)
+    saved_before: ClassVar[dict] = {}  # settings added since runs were first saved, as those runs did them
 
     name: str = "dapg"
     rl: bool = True  # False: behaviour cloning only
@@ -185,6 +186,8 @@ class DDPGConfig:
 
     # num_envs too: an agent learns after each round of num_envs episodes
     run_settings: ClassVar[tuple[str, ...]] = ("trajectories_per_iter", "num_envs")
+    # settings added since runs were first saved, as those runs did them (not the new defaults)
+    saved_before: ClassVar[dict] = {"l2_biases": True}
 
     name: str = "ddpg"
     rl: bool = True  # False: pretraining on the demos only
@@ -230,7 +233,7 @@ def saved_algo_config(algo: dict):
     """The typed config of a saved run's algo section (config.json): the family whose fields it holds."""
     for cls in ALGO_CONFIGS:
         if set(algo) <= {f.name for f in fields(cls)}:
-            return cls(**algo)
+            return cls(**{**cls.saved_before, **algo})
     raise ValueError(f"saved algo config {algo.get('name')!r} fits no algorithm family")
 
 
@@ -243,7 +246,8 @@ def algo_run_settings(algo: dict) -> tuple[str, ...]:
 
 
 def completed_algo(algo: dict) -> dict:
-    """A saved algo section with the settings added since it was saved, at their defaults: what the run did.
+    """A saved algo section with the settings added since it was saved, as the run did them (the family's
+    saved_before, else their defaults).
 
     Of no known algorithm family: as recorded."""
     try:

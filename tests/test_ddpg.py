@@ -482,6 +482,21 @@ def test_resume_equals_an_uninterrupted_run(tmp_path, algo, reward):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_a_run_saved_before_l2_biases_existed_resumes_only_as_it_ran(tmp_path):
+    """Such a run's L2 terms took the biases too: it goes on so with algo.l2_biases=true, and is refused without."""
+    from dexrl.experiment.experiment import RunRefused
+
+    run = tmp_path / "run"
+    Experiment(composed("algo=ddpg", *TINY, "iterations=1", "algo.l2_biases=true"), run).run()
+    saved = json.loads((run / "config.json").read_text())
+    del saved["algo"]["l2_biases"]  # as dexrl wrote it before the setting existed
+    (run / "config.json").write_text(json.dumps(saved))
+    with pytest.raises(RunRefused, match=r"differs from the saved one in: algo.l2_biases "):
+        Experiment(composed("algo=ddpg", *TINY, "resume=true"), run)
+    resumed = Experiment(composed("algo=ddpg", *TINY, "algo.l2_biases=true", "resume=true"), run).run()
+    assert resumed["iterations"] == 2
+
+
 def test_deterministic_actor_ignores_exploration_and_has_a_policy_file(tmp_path):
     net = DeterministicMLP(4, 2, (8,))
     from dexrl.policies import save_policy
