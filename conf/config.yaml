@@ -5,6 +5,7 @@ defaults:
   - algo: dapg_tuned  # the released code's DAPG, narrower clone, larger step: the paper's N on door here (docs/results.md)
   - reward: shaped
   - demos: human
+  - override hydra/help: dexrl
   - _self_
 
 seed: 0
@@ -29,16 +30,5 @@ hydra:
     subdir: ${dexrl.run_name:${task.name},${algo.name},${reward.type},${dexrl.demos_read:${algo},${demos.name}}}/seed${seed}
   job:
     chdir: false
-  help:  # the command's usage and the groups it reads (Hydra's default lists every group in conf/)
-    template: |-
-      ${dexrl.usage:dexrl.cli.train}
-      == Configuration groups ==
-      Compose your configuration from those groups (group=option)
-
-      ${dexrl.group_options:algo,demos,reward,task,hydra/launcher}
-
-      == Config ==
-      Override anything in the config (foo.bar=value)
-
-      $CONFIG
-      ${hydra.help.footer}
+  help:
+    header: ${dexrl.help:dexrl.cli.train,algo,demos,reward,task,hydra/launcher}

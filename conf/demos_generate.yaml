@@ -3,6 +3,7 @@
 defaults:
   - generate_schema
   - task: hammer
+  - override hydra/help: dexrl
   - _self_
 
 policy: ???
@@ -16,3 +17,5 @@ hydra:
     dir: outputs/demos/generate/${task.name}/${now:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false
+  help:
+    header: ${dexrl.help:dexrl.cli.demos,task}

@@ -2,6 +2,7 @@
 defaults:
   - replay_schema
   - task: door
+  - override hydra/help: dexrl
   - _self_
 
 path: ???
@@ -12,3 +13,5 @@ hydra:
     dir: outputs/demos/replay/${now:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false
+  help:
+    header: ${dexrl.help:dexrl.cli.demos,task}

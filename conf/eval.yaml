@@ -3,6 +3,7 @@ defaults:
   - eval_schema
   - task: door
   - reward: shaped
+  - override hydra/help: dexrl
   - _self_
 
 policy: ???
@@ -14,16 +15,5 @@ hydra:
     dir: outputs/eval/${task.name}/${now:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false
-  help:  # the command's usage and the groups it reads (Hydra's default lists every group in conf/)
-    template: |-
-      ${dexrl.usage:dexrl.cli.eval}
-      == Configuration groups ==
-      Compose your configuration from those groups (group=option)
-
-      ${dexrl.group_options:task,reward}
-
-      == Config ==
-      Override anything in the config (foo.bar=value)
-
-      $CONFIG
-      ${hydra.help.footer}
+  help:
+    header: ${dexrl.help:dexrl.cli.eval,task,reward}

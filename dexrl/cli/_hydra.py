@@ -37,15 +37,13 @@ def threads_per_job(n_jobs: int) -> int:
     return max(1, cores // jobs)
 
 
-def group_options(*groups: str) -> str:
-    """--help's list of the groups a command reads and their options (conf/'s files): the command's own,
-    not every group in conf/ nor the schemas behind them."""
-    return "\n".join(f"{g}: {', '.join(sorted(p.stem for p in (CONF_DIR / g).glob('*.yaml')))}" for g in groups)
-
-
-def usage(module: str) -> str:
-    """--help's header: the entry point's docstring ($ doubled: Hydra fills the template with string.Template)."""
-    return importlib.import_module(module).__doc__.replace("$", "$$")
+def command_help(module: str, *groups: str) -> str:
+    """--help's header (conf/hydra/help/dexrl.yaml): the entry point's docstring, then the groups the command
+    reads with their options (conf/'s files), not every group in conf/ nor the schemas behind them. Its $ are
+    doubled: Hydra fills the template in with string.Template."""
+    usage = importlib.import_module(module).__doc__.replace("$", "$$")
+    options = "\n".join(f"{g}: {', '.join(sorted(p.stem for p in (CONF_DIR / g).glob('*.yaml')))}" for g in groups)
+    return f"{usage}\n== Configuration groups ==\nCompose your configuration from those groups (group=option)\n\n{options}\n"
 
 
 # at import, so that a sweep's worker processes, which import the entry point, know it too
@@ -53,8 +51,7 @@ OmegaConf.register_new_resolver("dexrl.threads_per_job", threads_per_job, replac
 OmegaConf.register_new_resolver("dexrl.run_name", run_name, replace=True)
 OmegaConf.register_new_resolver("dexrl.demos_read", demos_read, replace=True)
 OmegaConf.register_new_resolver("dexrl.sweeping", sweeping, replace=True)
-OmegaConf.register_new_resolver("dexrl.group_options", group_options, replace=True)
-OmegaConf.register_new_resolver("dexrl.usage", usage, replace=True)
+OmegaConf.register_new_resolver("dexrl.help", command_help, replace=True)
 
 
 def typed_config(cfg):
