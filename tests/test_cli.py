@@ -103,7 +103,8 @@ def test_help_gives_the_usage_and_the_groups_each_command_reads(tmp_path):
     assert "algo:" not in evaluation.stdout  # eval reads no algo
     generate = dexrl_command("demos", "generate", "--help", cwd=tmp_path)
     assert generate.returncode == 0 and generate.stdout.startswith("dexrl-demos COMMAND key=value...")
-    assert "\ntask: door, hammer, pen, relocate\n\n== Config ==" in generate.stdout and "algo:" not in generate.stdout
+    assert "\ntask: door, hammer, pen, relocate\n\n== Config ==" in generate.stdout
+    assert "algo:" not in generate.stdout
 
 
 def test_a_required_value_left_out_is_named_with_how_to_give_it(tmp_path):

@@ -43,7 +43,8 @@ def command_help(module: str, *groups: str) -> str:
     doubled: Hydra fills the template in with string.Template."""
     usage = importlib.import_module(module).__doc__.replace("$", "$$")
     options = "\n".join(f"{g}: {', '.join(sorted(p.stem for p in (CONF_DIR / g).glob('*.yaml')))}" for g in groups)
-    return f"{usage}\n== Configuration groups ==\nCompose your configuration from those groups (group=option)\n\n{options}\n"
+    return (f"{usage}\n== Configuration groups ==\nCompose your configuration from those groups (group=option)\n\n"
+            f"{options}\n")
 
 
 # at import, so that a sweep's worker processes, which import the entry point, know it too
