@@ -23,6 +23,7 @@ from dexrl.demos import (
     DatasetNotFoundError,
     check_replayable,
     demo_file_attrs,
+    demos_fingerprint,
     find_minari_dataset,
     load_demos,
     read_hdf5_episodes,
@@ -547,3 +548,17 @@ def test_replay_cli_names_a_missing_dataset(tmp_path):
     assert p.returncode == 2, p.stderr
     assert "dexrl-demos replay: error: Minari dataset D4RL/door/human-v2 not found" in p.stderr
     assert "minari download D4RL/door/human-v2" in p.stderr
+
+
+@needs_shared
+def test_the_demos_fingerprint_is_of_their_contents_whatever_file_holds_them(tmp_path):
+    demos = load_demos(DOOR_DEMOS, "door")
+    converted = load_demos(save_demos(tmp_path / "door.hdf5", demos, "door"), "door")  # + termination flags
+    assert demos_fingerprint(converted) == demos_fingerprint(demos)
+    nudged = [dict(d) for d in demos]
+    nudged[7] = {**demos[7], "actions": demos[7]["actions"].copy()}
+    nudged[7]["actions"][100, 3] += 1e-12
+    moved = [dict(d) for d in demos]
+    moved[0] = {**demos[0], "init_state_dict": {**demos[0]["init_state_dict"], "door_body_pos": np.zeros(3)}}
+    fingerprints = {demos_fingerprint(d) for d in (demos, nudged, moved, demos[:24], demos[1:] + demos[:1])}
+    assert len(fingerprints) == 5

@@ -457,7 +457,8 @@ def test_a_run_whose_demo_file_was_made_again_is_refused_on_resume_and_goes_on_w
     Experiment(composed(*args, "iterations=1"), run).run()
     save_demos(path, demos[:4], "door")  # the same file name, other demos
     with pytest.raises(RunRefused, match=re.escape(f"resume=true in {run}, but the demos in {path} are not those "
-                                                   "the run trained on (their contents' SHA-256 ")):
+                                                   "the run trained on (their observations, actions, rewards or "
+                                                   "initial states differ: SHA-256 ")):
         Experiment(composed(*args, "iterations=2", "resume=true"), run)
     assert latest_checkpoint(run / "checkpoints").name == "iter_000001.pt"  # nothing done, nothing lost
     save_demos(path, demos[:5], "door")  # written again with its own demos: their contents are what counts
@@ -467,6 +468,13 @@ def test_a_run_whose_demo_file_was_made_again_is_refused_on_resume_and_goes_on_w
     path.rename(moved)
     again = Experiment(composed(*args, "iterations=3", "resume=true", f"demos.path={moved}"), run).run()
     assert again["iterations"] == 3 and json.loads((run / "config.json").read_text())["demos"]["path"] == str(moved)
+    other = save_demos(tmp_path / "other.hdf5", demos[:4], "door")
+    with pytest.raises(RunRefused, match="are not those the run trained on"):  # finished, but not on these
+        Experiment(composed(*args, "iterations=3", "resume=true", f"demos.path={other}"), run).run()
+    copy = save_demos(tmp_path / "copy.hdf5", demos[:5], "door")
+    done = Experiment(composed(*args, "iterations=3", "resume=true", f"demos.path={copy}"), run).run()
+    assert {k: v for k, v in done.items() if k != "versions"} == {k: v for k, v in again.items() if k != "versions"}
+    Experiment(composed(*args, "iterations=3", "resume=true", f"demos.path={moved}"), run).run()  # back in place
     with pytest.raises(RunRefused, match=r"differs from the saved one in: seed \(only iterations, progress, resume, "
                                          r"threads may change, and demos.path to the same demos; "):
         Experiment(composed(*args, "iterations=4", "resume=true", "seed=3", f"demos.path={moved}"), run)

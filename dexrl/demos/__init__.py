@@ -121,21 +121,17 @@ def check_replayable(demos: list[dict], source, task: str) -> None:
 
 
 def demos_fingerprint(demos: list[dict]) -> str:
-    """The SHA-256 of the demos' contents as loaded (every array's name, dtype, shape and bytes): a resumed run
-    checks that it goes on with the demos it started with, wherever and in whatever format they are stored."""
+    """The SHA-256 of what training reads of the demos: each one's observations, actions, rewards and recorded
+    initial state, as float64 (not what else a loader passes on, such as an HDF5 file's termination flags), so
+    that a resumed run can check it goes on with the demos it started with, from any file that holds them."""
     digest = hashlib.sha256()
-
-    def add(name: str, value) -> None:
-        if isinstance(value, dict):
-            for key in sorted(value):
-                add(f"{name}/{key}", value[key])
-            return
-        array = np.ascontiguousarray(np.asarray(value if value is not None else np.zeros(0)))
-        digest.update(f"{name}:{array.dtype.str}:{array.shape};".encode())
-        digest.update(repr(value).encode() if array.dtype == object else array.tobytes())  # not its pointers
-
     for i, demo in enumerate(demos):
-        add(str(i), demo)
+        state = demo.get("init_state_dict") or {}
+        arrays = [(key, demo[key]) for key in ("observations", "actions", "rewards")]
+        for name, value in arrays + [(f"init_state_dict/{key}", state[key]) for key in sorted(state)]:
+            array = np.ascontiguousarray(value, np.float64)
+            digest.update(f"{i}/{name}:{array.shape};".encode())
+            digest.update(array.tobytes())
     return digest.hexdigest()
 
 

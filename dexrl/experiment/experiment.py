@@ -252,7 +252,8 @@ class Experiment:
         return saved
 
     def _finished_summary(self) -> Optional[dict]:
-        """The saved summary if this run already ended at the requested iteration, else None."""
+        """The saved summary if this run already ended at the requested iteration, else None (also if its demos
+        moved: the run then resumes at its end, which checks their contents and does nothing else)."""
         try:
             summary = json.loads((self.run_dir / SUMMARY_FILE).read_text())
         except (OSError, ValueError):
@@ -261,7 +262,7 @@ class Experiment:
             return None
         if self._check_same_run().get("iterations") != self.cfg.iterations:
             return None  # resumed for another length since that end, and cut off: the folder's run has not ended
-        return summary
+        return None if self._moved else summary
 
     def _load_demos(self) -> Optional[list[dict]]:
         cfg = self.cfg
@@ -293,11 +294,10 @@ class Experiment:
                              f"{', '.join(self._moved)} (a checkpoint from before dexrl recorded the demos' "
                              "contents: give the path the run started with)")
         if trained_on is not None and trained_on != self.demos_sha256:
-            found = (self.demos_sha256 or "none")[:12]
             raise RunRefused(f"resume=true in {self.run_dir}, but the demos in {self.cfg.demos.path} are not those "
-                             f"the run trained on (their contents' SHA-256 {found}..., the run's {trained_on[:12]}...: "
-                             "the file was made again or replaced since): put back the file it trained on, or start "
-                             "a new run in another folder")
+                             "the run trained on (their observations, actions, rewards or initial states differ: "
+                             f"SHA-256 {self.demos_sha256[:12]}..., the run's {trained_on[:12]}...): give it the "
+                             "demos it trained on, or start a new run in another folder")
         self.iteration, self.env_steps, self.wall_time = state["iteration"], state["env_steps"], state["wall_time"]
         self.history, self.started = state["history"], state["started"]
         self.agent.load_state_dict(state["agent"])
