@@ -667,6 +667,17 @@ def test_a_run_extended_past_an_end_off_the_evaluation_schedule_goes_on_as_one_r
                                                                          if k != "wall_time_s"}
 
 
+def test_an_earlier_ends_evaluation_does_not_count_towards_the_extended_runs_n(tmp_path, monkeypatch):
+    monkeypatch.setattr(Experiment, "_evaluate", lambda self: {"eval/success_rate": float(self.iteration == 3),
+                                                                 "eval/return": 0.0})
+    args = ["algo=npg", "eval.every=2", *[a for a in TINY if not a.startswith("eval.every")]]
+    short = Experiment(composed(*args, "iterations=3"), tmp_path / "short").run()
+    assert short["iterations_to_90_eval"] == 3  # its last evaluation counts
+    extended = Experiment(composed(*args, "iterations=4", "resume=true"), tmp_path / "short").run()
+    at_once = Experiment(composed(*args, "iterations=4"), tmp_path / "whole").run()
+    assert extended["iterations_to_90_eval"] is None and at_once["iterations_to_90_eval"] is None
+
+
 @needs_shared
 def test_killed_run_resumes_to_the_same_end(tmp_path):
     """SIGKILL after the second checkpoint; resume=true ends with the uninterrupted run's metrics and policy."""

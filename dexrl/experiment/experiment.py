@@ -321,8 +321,7 @@ class Experiment:
         """The mean policy's success on eval.episodes fresh episodes. An evaluation off the eval.every schedule
         (at a last iteration that is not a multiple of it) draws from copies of the generators, torch's and the
         eval env's, so that a run extended past that end goes on as one asked for the full length at once."""
-        every = self.cfg.eval.every
-        if self.iteration == 0 or (every > 0 and self.iteration % every == 0):
+        if self._on_eval_schedule(self.iteration):
             stats = evaluate(self.eval_env, self.agent.actor, self.cfg.eval.episodes)
         else:
             eval_env_rng = self.eval_env.rng_state()
@@ -330,6 +329,10 @@ class Experiment:
                 stats = evaluate(self.eval_env, self.agent.actor, self.cfg.eval.episodes)
             self.eval_env.set_rng_state(eval_env_rng)
         return {"eval/success_rate": stats.success_rate, "eval/return": stats.mean_return}
+
+    def _on_eval_schedule(self, iteration: int) -> bool:
+        every = self.cfg.eval.every
+        return iteration == 0 or (every > 0 and iteration % every == 0)
 
     def _record(self, metrics: dict) -> None:
         metrics = {"iteration": self.iteration, "env_steps": self.env_steps, **metrics}
@@ -414,7 +417,10 @@ class Experiment:
             "task": self.cfg.task.name, "algo": self.cfg.algo.name, "reward": self.cfg.reward.type,
             "seed": self.cfg.seed, "iterations": self.iteration,
             "iterations_to_90": first_iteration_reaching(self.history, "train/success_rate"),
-            "iterations_to_90_eval": first_iteration_reaching(self.history, "eval/success_rate"),
+            # the evaluations on the eval.every schedule and the last: not an earlier end's, if it was extended
+            "iterations_to_90_eval": first_iteration_reaching(
+                [r for r in self.history if self._on_eval_schedule(r["iteration"]) or r["iteration"] == self.iteration],
+                "eval/success_rate"),
             "final_success_rate": last_eval, "env_steps": self.env_steps, "wall_time_s": self.wall_time,
             "trajectories_per_iter": self.cfg.trajectories_per_iter, "horizon": TASKS[self.cfg.task.name].horizon,
             "versions": package_versions(),
