@@ -284,7 +284,8 @@ def test_the_l2_terms_are_half_the_weight_times_the_squared_weights_and_leave_th
                 assert p.grad is None, name
     actor_term, critic_term = l2_terms(l2_biases=True)
     assert actor_term.item() == pytest.approx(0.1 / 2 * squares(actor_net, biases=True), rel=1e-6)
-    assert critic_term.item() > 0.3 / 2 * squares(critic, biases=False)
+    assert critic_term.item() == pytest.approx(0.3 / 2 * squares(critic, biases=True), rel=1e-6)
+    assert squares(critic, biases=True) > squares(critic, biases=False)
 
 
 # ---------------------------------------------------------------- replay memory

@@ -192,6 +192,8 @@ def test_a_run_read_from_hydras_config_for_want_of_its_own_says_so(tmp_path):
     assert read.config["algo"]["bc_epochs"] == 2 and read.warnings == [
         "config: config.json is unreadable (Unterminated string starting at: line 1 column 19 (char 18)); "
         "its settings are read from .hydra/config.yaml"]
+    (run / "config.json").unlink()
+    assert read_run(run).warnings == ["config: no config.json; its settings are read from .hydra/config.yaml"]
 
 
 def test_broken_failed_and_running_runs_are_reported_not_fatal(report):

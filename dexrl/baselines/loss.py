@@ -46,7 +46,7 @@ class DDPGfDLoss(DDPGLoss):
 
     def _l2(self, params: TensorDictBase, weight: float) -> torch.Tensor:
         return weight / 2 * sum(p.pow(2).sum() for key, p in params.items(True, True)
-                                if self.l2_biases or key[-1] == "weight")
+                                if self.l2_biases or (key if isinstance(key, str) else key[-1]) == "weight")
 
     def forward(self, batch: TensorDictBase) -> TensorDict:
         out = super().forward(batch)

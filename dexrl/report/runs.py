@@ -180,6 +180,7 @@ def _read_config(path: Path) -> tuple[Optional[dict], str]:
     for name in CONFIG_FILES:
         file = path / name
         if not file.is_file():
+            problems.append(f"no {name}")
             continue
         try:
             text = file.read_text()
@@ -190,7 +191,8 @@ def _read_config(path: Path) -> tuple[Optional[dict], str]:
         if isinstance(config, dict):
             return config, "; ".join(problems)
         problems.append(f"{name} is not a mapping")
-    return None, "; ".join(problems) or f"no {' or '.join(CONFIG_FILES)}"
+    broken = [p for p in problems if not p.startswith("no ")]  # what is there but unusable, else none of them
+    return None, "; ".join(broken) or f"no {' or '.join(CONFIG_FILES)}"
 
 
 def _run_files(path: Path) -> list[Path]:

@@ -145,7 +145,7 @@ def to_markdown(rows: list[Row]) -> str:
              "N: median over seeds (min–max) of the first iteration whose sampled trajectories succeed at least "
              "90 % of the time; ∞: never; –: no RL iteration (BC alone). "
              "Hours: N × trajectories × horizon × 0.01 s / 3600. In progress: runs not finished, still running "
-             "or interrupted (resume=true continues those from their latest checkpoint).", ""]
+             "or interrupted (resume=true continues those).", ""]
     header = ["Method"] + [f"{task} {col}" for task in tasks for col in ("N", "Hours")]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, algo, reward, _, demos, variant, method in methods:
