@@ -10,6 +10,7 @@ by the hand_dapg demo and mjrl policy loaders.
 
 from __future__ import annotations
 
+import copy
 import io
 import pickle
 from collections.abc import Callable, Mapping
@@ -139,7 +140,9 @@ def load_stream(
     except PickleLoadError as exc:
         if str(exc).startswith(source):
             raise
-        raise type(exc)(f"{source}: {exc}") from exc
+        named = copy.copy(exc)  # its kind and attributes (a ForbiddenGlobalError's module and name) kept
+        named.args = (f"{source}: {exc}",)
+        raise named from exc
     except Exception as exc:  # truncated/corrupt streams raise many exception types
         if isinstance(exc, EOFError) and not str(exc):
             reason = "the file ends inside it"
