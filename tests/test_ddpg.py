@@ -269,7 +269,8 @@ def test_the_l2_terms_are_half_the_weight_times_the_squared_weights_and_leave_th
         return out["loss_l2_actor"], out["loss_l2_value"]
 
     def squares(net, biases):
-        return sum(float(p.pow(2).sum()) for name, p in net.named_parameters() if biases or name.endswith("weight"))
+        return sum(float(p.detach().pow(2).sum()) for name, p in net.named_parameters()
+                   if biases or name.endswith("weight"))
 
     actor_term, critic_term = l2_terms()
     assert actor_term.item() == pytest.approx(0.1 / 2 * squares(actor_net, biases=False), rel=1e-6)
