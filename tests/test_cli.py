@@ -94,8 +94,8 @@ def test_help_gives_the_usage_and_the_groups_each_command_reads(tmp_path):
     assert train.returncode == 0 and train.stdout.startswith("dexrl [group=option ...] [key=value ...]: one training")
     groups = train.stdout.split("== Configuration groups ==")[1].split("== Config ==")[0].strip().splitlines()[2:]
     assert groups == ["algo: bc, bc_rl, dapg, dapg_released, dapg_tuned, ddpg, ddpgfd, npg",
-                      "demos: expert, human, minari, none", "reward: shaped, sparse", "task: door, hammer, pen, relocate",
-                      "hydra/launcher: local, parallel, slurm"]  # not the schemas behind the algo options
+                      "demos: expert, human, minari, none", "reward: shaped, sparse",
+                      "task: door, hammer, pen, relocate", "hydra/launcher: local, parallel, slurm"]  # not the schemas behind the algo options
     assert "\nalgo:\n  name: npg\n" in train.stdout  # the config as composed with the overrides
     evaluation = dexrl_command("eval", "--help", cwd=tmp_path)
     assert evaluation.returncode == 0 and evaluation.stdout.startswith("dexrl-eval task=door policy=PATH episodes=100")
