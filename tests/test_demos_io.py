@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 import subprocess
@@ -470,7 +471,7 @@ def test_policy_that_never_succeeds_is_refused():
 
 
 @needs_shared
-def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
+def test_generate_cli_writes_a_file_load_demos_reads(tmp_path, caplog):
     p = demos_cli("generate", "task=hammer", f"policy={expert('hammer')}", "episodes=2", "noise=0.1", "seed=1",
              cwd=tmp_path)
     assert p.returncode == 0, p.stderr
@@ -492,6 +493,9 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path):
     out = tmp_path / "mine" / "h.hdf5"
     config = GenerateConfig(task=TaskConfig("hammer"), policy=str(expert("hammer")), episodes=1, seed=2, out=str(out))
     assert generate_file(config, tmp_path / "unused")[0] == out and len(load_demos(out, "hammer")) == 1
+    with caplog.at_level(logging.WARNING, logger="dexrl.demos.generate"):
+        generate_file(config, tmp_path / "unused")  # made again: said, not done silently
+    assert caplog.messages == [f"{out} held demos already: replaced by these 1"]
     # at a fixed scaling of the object, recorded in the file; a replay at that scaling matches, at another not
     heavy = GenerateConfig(task=TaskConfig("hammer", mass_scale=2), policy=str(expert("hammer")), episodes=1,
                            seed=2, out=str(tmp_path / "heavy.hdf5"))

@@ -16,6 +16,7 @@ successful episodes are kept.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +29,8 @@ from ..envs import TASKS, check_task, make_env
 from ..policies import load_task_policy
 from ..policies.gaussian_mlp import check_sizes
 from . import HDF5_SUFFIXES, expert_demos_file, save_demos
+
+LOGGER = logging.getLogger(__name__)
 
 __all__ = ["NOISE_UNITS", "GenerateResult", "GenerationFailed", "generate", "generate_file", "noise_generator"]
 
@@ -172,4 +175,6 @@ def generate_file(config: GenerateConfig, run_dir: Path) -> tuple[Path, Generate
     metadata = {"source": "dexrl-demos generate", "policy": str(config.policy), "noise": config.noise,
                 "noise_units": config.noise_units, "seed": config.seed, "episodes_attempted": result.attempted,
                 **scales}
+    if out.is_file():  # a run that trained on the demos it holds refuses to resume on these (their SHA-256)
+        LOGGER.warning("%s held demos already: replaced by these %d", out, len(result.demos))
     return save_demos(out, result.demos, config.task.name, metadata), result
