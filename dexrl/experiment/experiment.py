@@ -71,6 +71,11 @@ def first_iteration_reaching(history: list[dict], key: str, goal: float = SUCCES
     return None
 
 
+def on_schedule(iteration: int, every: int) -> bool:
+    """Whether a task done every `every` iterations (evaluations, checkpoints; 0: never) falls on this one."""
+    return every > 0 and iteration % every == 0
+
+
 def planned_iterations(cfg: ExperimentConfig) -> int:
     """The iteration a run of cfg ends at (behaviour cloning alone: 0)."""
     return cfg.iterations if cfg.algo.rl else 0
@@ -331,8 +336,7 @@ class Experiment:
         return {"eval/success_rate": stats.success_rate, "eval/return": stats.mean_return}
 
     def _on_eval_schedule(self, iteration: int) -> bool:
-        every = self.cfg.eval.every
-        return iteration == 0 or (every > 0 and iteration % every == 0)
+        return iteration == 0 or on_schedule(iteration, self.cfg.eval.every)  # after BC: always evaluated
 
     def _record(self, metrics: dict) -> None:
         metrics = {"iteration": self.iteration, "env_steps": self.env_steps, **metrics}
@@ -340,7 +344,7 @@ class Experiment:
         self.log.log({k: v for k, v in metrics.items() if k != "iteration"}, step=self.iteration)
 
     def _due(self, every: int) -> bool:
-        return self.iteration == self.cfg.iterations or (every > 0 and self.iteration % every == 0)
+        return self.iteration == self.cfg.iterations or on_schedule(self.iteration, every)
 
     def _learning(self, step, data) -> dict:
         """The agent learning from data, on all the run's cores: MuJoCo is idle meanwhile."""
