@@ -27,6 +27,18 @@ def random_actions(env, steps, seed=0):
     return torch.rand((steps, *env.action_spec.shape), generator=g) * 2 - 1
 
 
+def v1_paper_reward(task, g, reward):
+    """v1's dense reward with its sign defect undone: the paper's shaped reward."""
+    if task in V1_SIGN_DEFECT:
+        site, body = V1_SIGN_DEFECT[task]
+        names = g._model_names
+        palm = g.data.site_xpos[names.site_name2id[site]]
+        other = (g.data.site_xpos[names.site_name2id[body]] if body.startswith("S_")
+                 else g.data.xpos[names.body_name2id[body]])
+        reward -= 0.2 * np.linalg.norm(palm - other)
+    return reward
+
+
 def drive(env, actions):
     """Step through the given actions (partial resets included); stack the outputs."""
     td, outs = env.reset(), []
@@ -58,44 +70,49 @@ def test_matches_gymnasium_v1_from_the_same_state(task):
     env.reset()
     td = env.reset_to_state(**state)  # v1's whole state, the keys it does not read back included
     np.testing.assert_allclose(td["observation"][0].numpy(), obs, atol=1e-6, rtol=1e-6)
-    names = g._model_names
     for a in random_actions(env, 60, seed=1)[:, 0].double().numpy():
         obs, reward, *_ = g.step(a)
         _, sparse, *_ = g_sparse.step(a)
         td = env.step(td.set("action", torch.tensor(a[None], dtype=torch.float32)))["next"]
         np.testing.assert_allclose(td["observation"][0].numpy(), obs, atol=1e-5, rtol=1e-5)
-        if task in V1_SIGN_DEFECT:
-            site, body = V1_SIGN_DEFECT[task]
-            palm = g.data.site_xpos[names.site_name2id[site]]
-            other = (g.data.site_xpos[names.site_name2id[body]] if body.startswith("S_")
-                     else g.data.xpos[names.body_name2id[body]])
-            reward -= 0.2 * np.linalg.norm(palm - other)
-        assert td["reward"].item() == pytest.approx(reward, rel=1e-5, abs=1e-5)
+        assert td["reward"].item() == pytest.approx(v1_paper_reward(task, g, reward), rel=1e-5, abs=1e-5)
         assert td["goal_achieved"].item() == (sparse == 10.0)
+
+
+# the largest bonus of each task's shaped reward (ADROIT.md): no step earns more than it without it
+TOP_BONUS = {"door": 10.0, "hammer": 75.0, "pen": 50.0, "relocate": 20.0}
 
 
 @needs_shared
 @pytest.mark.parametrize("task", list(TASKS))
-def test_goal_flags_match_gymnasium_v1_along_an_experts_episode(task):
-    """Random actions never reach a goal; the released expert does, so its episode compares the per-step
-    goal flag (and the sparse reward) with v1's where they hold, not only where they do not."""
-    g = gym.make(V1[task], reward_type="sparse").unwrapped
+def test_goal_flags_and_bonuses_match_gymnasium_v1_along_an_experts_episode(task):
+    """Random actions never reach a goal nor earn a bonus; the released expert does, so its episode compares
+    the per-step goal flag, the sparse reward and the shaped reward's bonuses with v1's where they hold."""
+    g = gym.make(V1[task]).unwrapped
+    g_sparse = gym.make(V1[task], reward_type="sparse").unwrapped
     g.reset(seed=0)  # a start from which the expert reaches the goal on every task (pen's: on half of v1's seeds)
+    g_sparse.reset(seed=0)
+    shaped = make_env(task, num_envs=1, reward="shaped", seed=0, threads=1)
     env = make_env(task, num_envs=1, reward="sparse", seed=0, threads=1)
-    env.reset()
-    td = env.reset_to_state(**g.get_env_state())
+    shaped.reset(), env.reset()
+    td, td_shaped = env.reset_to_state(**g.get_env_state()), shaped.reset_to_state(**g.get_env_state())
     net = load_policy(expert(task), env.task.obs_dim, env.task.act_dim)
-    flags = []
+    flags, rewards = [], []
     for _ in range(env.horizon):
         with torch.no_grad():
             action = net(td["observation"])[0].clamp(-1, 1)
-        _, sparse, terminated, *_ = g.step(action[0].double().numpy())
+        _, reward, terminated, *_ = g.step(action[0].double().numpy())
+        _, sparse, *_ = g_sparse.step(action[0].double().numpy())
         td = env.step(td.set("action", action))["next"]
+        td_shaped = shaped.step(td_shaped.set("action", action))["next"]
         flags.append(td["goal_achieved"].item())
         assert flags[-1] == (sparse == 10.0) and td["reward"].item() == float(flags[-1])
+        rewards.append(td_shaped["reward"].item())
+        assert rewards[-1] == pytest.approx(v1_paper_reward(task, g, reward), rel=1e-5, abs=1e-5)
         if terminated:
             break
     assert any(flags) and not all(flags)  # the comparison saw both values
+    assert max(rewards) > TOP_BONUS[task]  # and the largest bonus (so the smaller ones too)
 
 
 def test_sparse_reward_is_goal_indicator_and_success_counts_goal_steps():
@@ -350,6 +367,10 @@ def test_mass_and_size_variations():
     np.testing.assert_allclose(env._fields["body_mass"][:, b], 2 * base_mass)
     radius = env._fields["geom_size"][:, env.scaling.geoms[0], 0]
     np.testing.assert_allclose(radius / 0.035, env.size_scales)
+    # a solid sphere's inertia, 2/5 m r^2 about each axis, with the drawn mass and radius (the model's own
+    # ball, from its MJCF, is 2/5 m r^2 to 2e-6)
+    sphere = 0.4 * env._fields["body_mass"][:, b] * radius**2
+    np.testing.assert_allclose(env._fields["body_inertia"][:, b], np.repeat(sphere[:, None], 3, 1), rtol=1e-5)
     assert env.size_scales.min() >= 0.8 and env.size_scales.max() <= 1.2 and env.size_scales.std() > 0
     # a heavier ball falls the same but weighs more on the table: the sim still steps
     td = env.rand_step(env.reset())
