@@ -150,6 +150,29 @@ def test_gaussian_kl_closed_form():
 # ---------------------------------------------------------------- BC
 
 
+def gaussian_nll(net, obs, act) -> float:
+    """-mean log N(a; mu(s), sigma), written out: sum over action dims of (a - mu)^2 / 2 sigma^2 + log sigma
+    + log(2 pi) / 2."""
+    with torch.no_grad():
+        loc, scale = net(torch.as_tensor(obs, dtype=net.log_std.dtype))
+        act = torch.as_tensor(act, dtype=loc.dtype)
+        per_dim = (act - loc) ** 2 / (2 * scale**2) + scale.log() + 0.5 * np.log(2 * np.pi)
+        return per_dim.sum(-1).mean().item()
+
+
+@pytest.mark.parametrize("loss_type", ["nll", "mse"])
+def test_bc_loss_is_the_demos_negative_log_likelihood_or_the_mean_squared_error(net, batch, loss_type):
+    demo = batch["demo"]
+    with torch.no_grad():
+        net.log_std.copy_(torch.tensor([-0.7, 0.3], dtype=torch.float64))  # unequal spreads: each dim's own
+        loss = BCLoss(make_actor(net), loss_type=loss_type)(demo)["loss_bc"].item()
+        loc, _ = net(demo["observation"])
+    if loss_type == "nll":  # eq. 5: maximum likelihood
+        assert loss == pytest.approx(gaussian_nll(net, demo["observation"], demo["action"]), rel=1e-12)
+    else:  # the released code: the mean's squared error, averaged over samples and action dims
+        assert loss == pytest.approx(((loc - demo["action"]) ** 2).mean().item(), rel=1e-12)
+
+
 @pytest.fixture(scope="module")
 def door_subset():
     demos = load_hand_dapg_demos(DOOR_DEMOS)[:4]
@@ -171,11 +194,14 @@ def test_bc_on_door_demos(door_subset, loss_type):
     loss_fn = BCLoss(make_actor(net), loss_type=loss_type)
     with torch.no_grad():
         initial = loss_fn(data)["loss_bc"].item()
+    likelihood = -gaussian_nll(net, obs, act)
     history = behaviour_cloning(
         net, obs, act, epochs=2, loss_type=loss_type, generator=torch.Generator().manual_seed(0)
     )
     assert len(history) == 2
     assert history[-1] < initial
+    if loss_type == "nll":  # the demos grew likelier, by a measure of its own
+        assert -gaussian_nll(net, obs, act) > likelihood + 1.0
     assert net.log_std.min().item() >= net.min_log_std
     if loss_type == "mse":
         expected = np.maximum(np.log(act.std(0)), net.min_log_std)  # door actuator 4 barely moves: clamped
