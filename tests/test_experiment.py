@@ -9,7 +9,6 @@ import shlex
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -555,16 +554,21 @@ def test_a_run_folder_that_another_run_holds_is_refused_before_any_work(tmp_path
     claim_run_folder(run).close()  # a finished run lets go of its folder
 
 
-def test_a_run_folder_that_the_report_probes_for_an_instant_is_still_claimed(tmp_path):
+def test_a_run_folder_that_the_report_probes_for_an_instant_is_still_claimed(tmp_path, monkeypatch):
     """dexrl-report takes run.lock shared for an instant to see whether a trainer holds it: a run
     starting then waits it out instead of refusing its folder."""
     tmp_path.joinpath("run.lock").touch()
     probe = open(tmp_path / "run.lock")
     fcntl.flock(probe, fcntl.LOCK_SH)
-    threading.Timer(0.15, probe.close).start()
-    start = time.monotonic()
+    waits = []
+
+    def probe_ends_during_the_wait(seconds):  # the report lets go while the run waits between its tries
+        waits.append(seconds)
+        probe.close()
+
+    monkeypatch.setattr(time, "sleep", probe_ends_during_the_wait)  # the one that claim_run_folder calls
     held = claim_run_folder(tmp_path)
-    assert time.monotonic() - start >= 0.1  # it waited for the probe, then took the lock
+    assert waits == [0.1]  # refused once while the probe held the lock, then took it
     with open(tmp_path / "run.lock") as other, pytest.raises(BlockingIOError):
         fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
     held.close()

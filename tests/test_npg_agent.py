@@ -1,7 +1,9 @@
-"""The NPG/DAPG agent's update when the sparse reward gives no signal."""
+"""The NPG/DAPG agent: its update when the sparse reward gives no signal, its advantages and value
+targets against a hand computation, and its options reaching the parts that use them."""
 
 import warnings
 
+import numpy as np
 import pytest
 import torch
 from shared_data import DOOR_DEMOS, needs_shared
@@ -170,3 +172,76 @@ def test_the_absolute_cg_stop_sees_mjrls_gradient_scale(cg_stop):
     expected = mjrl * scale
     # float32 sums in another order: elements near 0 differ by up to about 1e-7 of the largest (AMD EPYC)
     torch.testing.assert_close(received[0], expected, rtol=1e-4, atol=1e-5 * expected.abs().max().item())
+
+
+def test_advantages_and_value_targets_against_a_hand_computation():
+    """GAE(γ, λ) and the discounted returns the baseline is fitted to, with a baseline of constant value c,
+    on two pen episodes: one dropped at step 30 (terminated: no bootstrap; its successor's steps are masked
+    out), one truncated at the horizon (bootstrapped from V = c)."""
+    torch.manual_seed(0)
+    env = make_env("pen", num_envs=2, reward="shaped", seed=0, threads=1)
+    cfg = PolicyGradientConfig(bc_epochs=0, lam0=0.0, whiten_advantages=False)
+    agent = PolicyGradientAgent(cfg, env)
+    c, gamma, lam, T, drop = 2.5, cfg.gamma, cfg.gae_lambda, env.horizon, 30
+    with torch.no_grad():
+        agent.value.mlp[-1].weight.zero_()
+        agent.value.mlp[-1].bias.fill_(c)
+    batch = EpisodeSampler(env, agent.actor, 2).sample()
+    reward = torch.randn(2, T, generator=torch.Generator().manual_seed(1))
+    terminated, truncated = torch.zeros(2, T, dtype=torch.bool), torch.zeros(2, T, dtype=torch.bool)
+    terminated[0, drop], truncated[1, T - 1] = True, True
+    batch["next", "reward"], batch["next", "terminated"] = reward[..., None], terminated[..., None]
+    batch["next", "truncated"], batch["next", "done"] = truncated[..., None], (terminated | truncated)[..., None]
+    batch["mask"] = torch.arange(T).expand(2, T) <= torch.tensor([[drop], [T - 1]])
+
+    advantages, targets = [], []
+    for row, last in ((0, drop), (1, T - 1)):
+        r = reward[row, : last + 1].double().tolist()
+        bootstrap = 0.0 if row == 0 else c
+        a = g = 0.0
+        for t in reversed(range(last + 1)):
+            next_value = bootstrap if t == last else c
+            a = r[t] + gamma * next_value - c + gamma * lam * a  # δ_t + γλ A_{t+1}
+            g = r[t] + gamma * g  # the returns restart at each episode's end and never bootstrap (mjrl)
+            advantages.insert(len(advantages) - (last - t), a)
+            targets.insert(len(targets) - (last - t), g)
+
+    seen, loss = {}, agent.loss
+
+    def recording_loss(inputs):
+        seen["rl"] = inputs["rl"].clone()
+        return loss(inputs)
+
+    def recording_fit(obs, step_count, returns):
+        seen["fit"] = step_count, returns
+        return {}
+
+    agent.loss, agent.value_fitter.fit = recording_loss, recording_fit
+    agent.update(batch)
+    torch.testing.assert_close(seen["rl"]["advantage"].double(), torch.tensor(advantages, dtype=torch.float64),
+                               rtol=1e-5, atol=1e-5)
+    step_count, returns = seen["fit"]
+    torch.testing.assert_close(returns[:, 0].double(), torch.tensor(targets, dtype=torch.float64),
+                               rtol=1e-5, atol=1e-5)
+    assert torch.equal(step_count, batch["step_count"][batch["mask"]]) and len(step_count) == drop + 1 + T
+
+
+def test_every_npg_option_reaches_the_part_that_uses_it():
+    """Each setting away from its default, read back from the optimizer, estimator, loss, fitter and policy
+    (the tests of those parts check what each setting does)."""
+    env = make_env("door", num_envs=1, seed=0, threads=1)
+    cfg = PolicyGradientConfig(bc_epochs=0, lam0=0.3, lam1=0.8, weighting="constant", step_size=0.2, damping=0.02,
+                               cg_iters=7, step_rule="kl", cg_init="gradient", cg_stop="absolute", gamma=0.9,
+                               gae_lambda=0.8, value_epochs=3, value_batch_size=16, value_lr=2e-3,
+                               value_weight_decay=5e-3, hidden_sizes=(8, 4), init_log_std=-0.5, min_log_std=-2.0)
+    agent = PolicyGradientAgent(cfg, env, demos=[{"observations": np.zeros((3, 39)), "actions": np.zeros((3, 28))}])
+    opt, loss, fitter = agent.optimizer, agent.loss, agent.value_fitter
+    assert (opt.step_size, opt.damping, opt.cg_iters, opt.step_rule, opt.cg_init, opt.cg_stop) == (
+        0.2, 0.02, 7, "kl", "gradient", "absolute")
+    assert agent.gae.gamma.item() == pytest.approx(0.9) and agent.gae.lmbda.item() == pytest.approx(0.8)
+    assert (loss.weighting, loss.lam0, loss.lam1) == ("constant", 0.3, 0.8)
+    assert (fitter.epochs, fitter.batch_size) == (3, 16)
+    group = fitter.optimizer.param_groups[0]
+    assert (group["lr"], group["weight_decay"]) == (2e-3, 5e-3)
+    assert agent.policy.hidden_sizes == (8, 4) and agent.policy.min_log_std == -2.0
+    assert torch.equal(agent.policy.log_std.detach(), torch.full((28,), -0.5))
