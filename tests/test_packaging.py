@@ -48,6 +48,23 @@ def test_installed_wheel_composes_the_main_job(wheel, tmp_path):
     assert "name: pen" in rest and "name: dapg_tuned" in rest
 
 
+def test_dexrl_conf_points_the_commands_at_another_config_folder(tmp_path):
+    """A lab's own copy of conf/ with other defaults (README: DEXRL_CONF=<dir>)."""
+    conf = tmp_path / "conf"
+    shutil.copytree(ROOT / "conf", conf)
+    main = conf / "config.yaml"
+    main.write_text(main.read_text().replace("\niterations: 100\n", "\niterations: 7\n", 1))
+    (conf / "task" / "door_long.yaml").write_text((conf / "task" / "door.yaml").read_text())
+    env = {**os.environ, "DEXRL_CONF": str(conf)}
+    done = subprocess.run([sys.executable, "-m", "dexrl.cli.train", "--cfg", "job", "task=door_long"], cwd=ROOT,
+                          env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "\niterations: 7\n" in done.stdout and "name: door" in done.stdout
+    unset = subprocess.run([sys.executable, "-m", "dexrl.cli.train", "--cfg", "job", "task=door_long"], cwd=ROOT,
+                           env={k: v for k, v in env.items() if k != "DEXRL_CONF"}, capture_output=True, text=True)
+    assert unset.returncode != 0 and "door_long" in unset.stderr  # the checkout's conf/ has no such task
+
+
 def test_the_pinned_versions_satisfy_pyprojects_ranges():
     """constraints.txt (the versions docs/ were measured with) pins every dependency inside its range."""
     import tomllib
