@@ -10,6 +10,8 @@ dataclasses, so they run from Python without Hydra:
 Their defaults are the paper's DAPG (algo PolicyGradientConfig()), which reads demos.
 """
 
+import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, ClassVar, Optional
@@ -271,6 +273,28 @@ def thread_checks(cfg) -> list[tuple]:
     if hasattr(cfg, "torch_threads"):
         checks.append((cfg.torch_threads >= 1, "torch_threads", ">= 1", cfg.torch_threads))
     return checks
+
+
+def finite_checks(prefix: str, section) -> list[tuple]:
+    """refuse_bad_values' checks that each float setting of a config section is finite: inf and nan pass some
+    bounds (a learning rate > 0) and would then make every update non-finite."""
+    return [(math.isfinite(value), f"{prefix}.{f.name}", "a finite number", value)
+            for f in fields(section) if isinstance(value := getattr(section, f.name), float)]
+
+
+def memory_check(key: str, value, needed_bytes: float) -> tuple:
+    """The refuse_bad_values check that a size setting asks for no more memory than this machine has."""
+    total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    return (needed_bytes <= total, key,
+            f"small enough for this machine's {total / 2**30:.1f} GiB of memory (this needs at least "
+            f"{needed_bytes / 2**30:,.1f} GiB)",
+            value)
+
+
+def mlp_memory(hidden_sizes: Sequence[int], inputs: int, outputs: int) -> float:
+    """Bytes of an MLP's float32 weights, gradients and two Adam moments."""
+    sizes = [inputs, *hidden_sizes, outputs]
+    return 16.0 * sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:]))
 
 
 def seed_check(seed: int) -> tuple:

@@ -161,6 +161,15 @@ def test_keys_added_with_plus_that_no_setting_reads_are_refused(config_name, ove
                     "would simulate episodes that are thrown away), got -1"),
     ("num_envs=201", "num_envs must be >= 0 (0: trajectories_per_iter) and at most trajectories_per_iter"),
     ("reward.type=dense", "reward.type must be shaped or sparse, got 'dense'"),
+    # inf passes "> 0", and then every update is non-finite: each float setting must be finite
+    ("algo.bc_lr=inf", "algo.bc_lr must be a finite number, got inf"),
+    ("algo.init_log_std=inf", "algo.init_log_std must be a finite number, got inf"),
+    ("algo.damping=inf", "algo.damping must be a finite number, got inf"),
+    ("algo=ddpg algo.update_to_data=inf", "algo.update_to_data must be a finite number, got inf"),
+    ("algo=ddpg algo.noise_sigma=inf", "algo.noise_sigma must be a finite number, got inf"),
+    # sizes beyond memory: refused before the env is built, not when the first transitions are stored
+    ("algo=ddpg algo.buffer_size=100000000000", "algo.buffer_size must be small enough for this machine's"),
+    ("algo.hidden_sizes=[1000000000]", "algo.hidden_sizes must be small enough for this machine's"),
 ])
 def test_bad_algorithm_and_thread_values_are_refused_by_name(override, message):
     with pytest.raises(ValueError, match=re.escape(message)):

@@ -10,13 +10,13 @@ An agent gives the experiment loop what it needs and nothing of how it learns:
   update(batch)    one iteration on that iteration's (E, T) episodes with their "mask" -> metrics
   policy_record()  the policy, as dexrl-eval loads it
   state_dict() / load_state_dict()   everything needed to continue exactly
-  checks(cfg)      (static) (ok, key, expected, got) for each of the family's config values
+  checks(cfg, task)  (static) (ok, key, expected, got) for each of the family's config values
 Agents are built from their config, the run's env (its sizes, task and reward) and the demos;
 whether they read demos, the config says (reads_demos()).
 """
 
 from ..baselines import DDPGAgent
-from ..config import DDPGConfig, PolicyGradientConfig
+from ..config import DDPGConfig, PolicyGradientConfig, finite_checks, memory_check, mlp_memory
 from .npg import PolicyGradientAgent
 
 AGENTS = {PolicyGradientConfig: PolicyGradientAgent, DDPGConfig: DDPGAgent}
@@ -30,8 +30,12 @@ def _agent_class(cfg):
                          f"{', '.join(c.__name__ for c in AGENTS)}") from None
 
 
-def algorithm_checks(cfg) -> list[tuple]:
-    return _agent_class(cfg).checks(cfg)
+def algorithm_checks(cfg, task) -> list[tuple]:
+    """refuse_bad_values' checks of an algo config for a task (its TaskSpec: the sizes of its networks' inputs
+    and outputs): the family's own, then each float finite and the networks within memory."""
+    return [*_agent_class(cfg).checks(cfg, task), *finite_checks("algo", cfg),
+            memory_check("algo.hidden_sizes", cfg.hidden_sizes, mlp_memory(cfg.hidden_sizes, task.obs_dim + task.act_dim,
+                                                                           task.act_dim))]
 
 
 def build_agent(cfg, env, demos=None):

@@ -47,7 +47,7 @@ class PolicyGradientAgent:
     """The policy, its value baseline, and the update of one NPG/DAPG iteration."""
 
     @staticmethod
-    def checks(cfg: PolicyGradientConfig) -> list[tuple]:
+    def checks(cfg: PolicyGradientConfig, task) -> list[tuple]:
         """(ok, key, expected, got) for each value of the family."""
         return [
             (0 < cfg.step_size < math.inf, "algo.step_size", "> 0 and finite", cfg.step_size),

@@ -24,7 +24,7 @@ from torchrl.data import Bounded
 from torchrl.modules import Actor, AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, ValueOperator
 from torchrl.objectives import SoftUpdate
 
-from ..config import DDPGConfig, one_of
+from ..config import DDPGConfig, memory_check, one_of
 from ..envs import AdroitEnv
 from ..policies import DeterministicMLP, policy_record
 from ..skipped_update import SkippedUpdate
@@ -55,9 +55,12 @@ class DDPGAgent:
     """Deterministic actor, Q critic, their targets, and the replay memory."""
 
     @staticmethod
-    def checks(cfg: DDPGConfig) -> list[tuple]:
+    def checks(cfg: DDPGConfig, task) -> list[tuple]:
         """(ok, key, expected, got) for each value of the family."""
+        # a stored transition: float32 observation, action and next observation (and the n-step one)
+        transition = 4 * ((3 if cfg.nstep_weight > 0 else 2) * task.obs_dim + task.act_dim)
         return [
+            memory_check("algo.buffer_size", cfg.buffer_size, cfg.buffer_size * transition),
             (bool(cfg.hidden_sizes) and all(h >= 1 for h in cfg.hidden_sizes), "algo.hidden_sizes",
              "a non-empty list of sizes >= 1", cfg.hidden_sizes),
             (cfg.actor_lr > 0 and cfg.critic_lr > 0, "algo.actor_lr/critic_lr", "> 0", (cfg.actor_lr, cfg.critic_lr)),

@@ -98,7 +98,7 @@ def validate(cfg: ExperimentConfig) -> None:
         *thread_checks(cfg),
         (cfg.demos.source in ("file", "none"), "demos.source", "file or none", cfg.demos.source),
     ]
-    checks += algorithm_checks(cfg.algo)  # each algorithm family checks its own values
+    checks += algorithm_checks(cfg.algo, TASKS[cfg.task.name])  # each algorithm family checks its own values
     refuse_bad_values(checks)
     if cfg.algo.reads_demos() and (cfg.demos.source == "none" or not cfg.demos.path):
         raise ValueError(f"algo {cfg.algo.name} needs demonstrations: set demos (e.g. demos=human) or demos.path")
