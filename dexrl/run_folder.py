@@ -30,8 +30,9 @@ def checkpoint_name(iteration: int) -> str:
 
 
 def checkpoints(directory: Path) -> list[Path]:
-    """A checkpoint folder's checkpoints, oldest first."""
-    return sorted(Path(directory).glob("iter_*.pt"))
+    """A checkpoint folder's checkpoints (iter_<digits>.pt: not a copy a user named iter_backup.pt), oldest first."""
+    found = [p for p in Path(directory).glob("iter_*.pt") if p.stem.removeprefix("iter_").isdigit()]
+    return sorted(found, key=checkpoint_iteration)
 
 
 def latest_checkpoint(directory: Path) -> Optional[Path]:

@@ -509,6 +509,33 @@ def test_a_run_whose_config_file_is_unreadable_is_refused_by_name_on_resume(tmp_
 
 
 @needs_shared
+def test_a_checkpoint_of_another_run_or_not_of_a_run_is_refused_by_name_on_resume(tmp_path):
+    """A user's copy under another name is no checkpoint; a policy file or another algorithm's checkpoint put
+    in a checkpoint's place is refused, naming it and the one to fall back on."""
+    base = ["algo=npg", "checkpoint_every=1", *TINY, "algo.bc_epochs=0"]
+    Experiment(composed(*base, "iterations=2"), tmp_path / "run").run()
+    ddpg = [o for o in TINY if not o.startswith("algo.")] + ["algo=ddpg", "algo.hidden_sizes=[16,16]",
+                                                             "algo.batch_size=16", "algo.update_to_data=0.02"]
+    Experiment(composed(*ddpg, "iterations=1"), tmp_path / "ddpg").run()
+    checkpoints = tmp_path / "run" / "checkpoints"
+    first, latest = sorted(checkpoints.glob("iter_*.pt"))
+    (checkpoints / "iter_backup.pt").write_bytes(latest.read_bytes())  # ignored: not iter_<digits>.pt
+    assert latest_checkpoint(checkpoints) == latest
+    resume = composed(*base, "iterations=3", "resume=true")
+    latest.write_bytes((tmp_path / "run" / "policy.pt").read_bytes())
+    with pytest.raises(ValueError, match=re.escape(
+            f"checkpoint {latest} is not a dexrl run's checkpoint (it has no iteration, env_steps, wall_time, "
+            f"history, started, agent, torch_rng, env_rng, eval_env_rng, wandb_id): remove it to resume from the "
+            f"one before, {first}")):
+        Experiment(resume, tmp_path / "run")
+    latest.write_bytes(latest_checkpoint(tmp_path / "ddpg" / "checkpoints").read_bytes())
+    with pytest.raises(ValueError, match=re.escape(f"checkpoint {latest} does not fit this run's npg agent on door (")):
+        Experiment(resume, tmp_path / "run")
+    latest.unlink()
+    assert Experiment(resume, tmp_path / "run").run()["iterations"] == 3  # from the one before
+
+
+@needs_shared
 def test_the_update_gets_the_runs_cores_and_sampling_gets_torch_threads_back(tmp_path):
     overrides = [o for o in TINY if not o.startswith("threads=")] + ["iterations=1", "threads=2"]
     ex = Experiment(composed("algo=npg", *overrides), tmp_path / "run")

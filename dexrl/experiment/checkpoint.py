@@ -1,5 +1,6 @@
 """Checkpoints: written whole or not at all, the newest few kept."""
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -19,13 +20,23 @@ def save_checkpoint(directory: Path, iteration: int, state: dict) -> Path:
     return path
 
 
-def load_checkpoint(path: Path) -> dict:
-    """The checkpoint's state; a ValueError naming the file (and the one before it) if it cannot be read."""
+def load_checkpoint(path: Path, required: Sequence[str] = ()) -> dict:
+    """The checkpoint's state; a ValueError naming the file (and the one before it) if it cannot be read or
+    lacks one of the required keys."""
     path = Path(path)
     try:
-        return torch.load(path, map_location="cpu", weights_only=True)
+        state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # truncated, overwritten or not a checkpoint: torch's errors vary
-        older = [p for p in checkpoints(path.parent) if p.name < path.name]
-        fix = (f"remove it to resume from the one before, {older[-1]}" if older else
-               "remove it (and resume=true starts the run afresh), or choose another run folder")
-        raise ValueError(f"checkpoint {path} cannot be read ({first_line(e)}): {fix}") from None
+        raise ValueError(f"checkpoint {path} cannot be read ({first_line(e)}): {unusable_checkpoint_fix(path)}") from None
+    missing = [key for key in required if not isinstance(state, dict) or key not in state]
+    if missing:
+        raise ValueError(f"checkpoint {path} is not a dexrl run's checkpoint (it has no {', '.join(missing)}): "
+                         f"{unusable_checkpoint_fix(path)}")
+    return state
+
+
+def unusable_checkpoint_fix(path: Path) -> str:
+    """What to do about a checkpoint that cannot be resumed from: fall back to the one before it, if any."""
+    older = [p for p in checkpoints(path.parent) if p.name < path.name]
+    return (f"remove it to resume from the one before, {older[-1]}" if older else
+            "remove it (and resume=true starts the run afresh), or choose another run folder")

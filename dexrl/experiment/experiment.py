@@ -45,7 +45,7 @@ from ..evaluation import eval_num_envs, evaluate
 from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, SUMMARY_FILE, RunRefused,
                           checkpoint_iteration, latest_checkpoint)
 from .._atomic import write_atomically, write_text_atomically
-from .checkpoint import load_checkpoint, save_checkpoint
+from .checkpoint import load_checkpoint, save_checkpoint, unusable_checkpoint_fix
 from .run_log import RunLog
 from .stop import StopOnSignal
 
@@ -56,6 +56,9 @@ LOCK_ATTEMPTS = 5  # tries, 0.1 s apart, to lock a run folder before refusing it
 RESUMABLE_CHANGES = frozenset({"resume", "iterations", "progress", "threads"})
 # where the demos are may change too, if their contents do not: a checkpoint records their SHA-256
 MOVABLE = frozenset({"demos.path"})
+# what _restore reads without a default (older checkpoints lack update_threads and demos_sha256)
+CHECKPOINT_KEYS = ("iteration", "env_steps", "wall_time", "history", "started", "agent", "torch_rng", "env_rng",
+                   "eval_env_rng", "wandb_id")
 NUMERIC_PACKAGES = ("mujoco", "torch", "torchrl", "tensordict", "numpy")  # what a run's numbers depend on
 
 
@@ -215,7 +218,7 @@ class Experiment:
         self._released = False  # logs, sampler and folder lock let go of (_release)
         wandb_id = None
         if resume_from is not None:
-            wandb_id = self._restore(load_checkpoint(resume_from))
+            wandb_id = self._restore(resume_from, load_checkpoint(resume_from, required=CHECKPOINT_KEYS))
             LOGGER.info("resuming from %s: iteration %d done, %d env steps", resume_from, self.iteration,
                         self.env_steps)
         self.log = RunLog(self.run_dir, cfg.wandb, asdict(cfg), wandb_id,
@@ -292,7 +295,7 @@ class Experiment:
             "demos_sha256": self.demos_sha256,
         }
 
-    def _restore(self, state: dict) -> Optional[str]:
+    def _restore(self, path: Path, state: dict) -> Optional[str]:
         trained_on = state.get("demos_sha256")  # None: no demos, or a checkpoint from before 2026-12-21
         if trained_on is None and self._moved:  # no record of the contents: the demos must not have moved
             raise RunRefused(f"resume=true in {self.run_dir}, but the config differs from the saved one in: "
@@ -305,7 +308,12 @@ class Experiment:
                              "demos it trained on, or start a new run in another folder")
         self.iteration, self.env_steps, self.wall_time = state["iteration"], state["env_steps"], state["wall_time"]
         self.history, self.started = state["history"], state["started"]
-        self.agent.load_state_dict(state["agent"])
+        try:
+            self.agent.load_state_dict(state["agent"])
+        except (KeyError, RuntimeError, TypeError, ValueError) as e:  # another algorithm's, or another task's sizes
+            raise ValueError(f"checkpoint {path} does not fit this run's {self.cfg.algo.name} agent on "
+                             f"{self.cfg.task.name} ({first_line(e)}): it holds another run's state; "
+                             f"{unusable_checkpoint_fix(path)}") from None
         torch.set_rng_state(state["torch_rng"])
         self.env.set_rng_state(state["env_rng"])
         self.eval_env.set_rng_state(state["eval_env_rng"])
