@@ -115,9 +115,15 @@ def test_bad_config_is_refused_at_start(tmp_path):
     ("demos_generate", ["policy=x", "+task.mass=2"], "unknown key task.mass (did you mean task.mass_scale?)"),
     ("config", ["+eval.episode=5"], "unknown key eval.episode (did you mean eval.episodes?)"),  # not the section
     ("eval", ["policy=x", "+grid.foo=2"], "unknown key grid.foo: not a setting"),  # nothing close: no section named
+    # OmegaConf lets a list in as an element of a list[float]
+    ("eval", ["policy=x", "grid.mass=[[1,2]]"], "grid.mass must be a list of numbers, got [[1, 2]]"),
+    ("eval", ["policy=x", "grid.size=[1,[2]]"], "grid.size must be a list of numbers, got [1.0, [2]]"),
+    ("config", ["algo=ddpg", "algo.hidden_sizes=[[400],300]"], "algo.hidden_sizes must be a list of numbers, got "
+                                                               "[[400], 300]"),
 ])
 def test_keys_added_with_plus_that_no_setting_reads_are_refused(config_name, overrides, message):
-    """+key=value is Hydra's advice for a key it does not know (algo.stepsize): the key would be dropped unread."""
+    """+key=value is Hydra's advice for a key it does not know (algo.stepsize): the key would be dropped unread.
+    And a list within a list of numbers, which Hydra lets through."""
     register_configs()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name=config_name, overrides=overrides)

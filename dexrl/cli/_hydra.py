@@ -4,6 +4,7 @@ import dataclasses
 import difflib
 import importlib
 import os
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -65,7 +66,23 @@ def typed_config(cfg):
         hints = [_with_closest(key, _keys(known)) for key in unknown]
         raise ValueError(f"unknown key{'s' if len(unknown) > 1 else ''} {', '.join(hints)}: not a setting of this "
                          "command (+key=value adds a key to the config, but nothing reads it)")
+    for key, value in _lists_of_numbers(typed):
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            raise ValueError(f"{key} must be a list of numbers, got {value!r}")
     return typed
+
+
+def _lists_of_numbers(section, prefix: str = "") -> list[tuple[str, list]]:
+    """(key, value) of each list[int] or list[float] setting: OmegaConf checks their elements' types but lets a
+    list in as an element (grid.mass=[[1,2]]), so they are checked here."""
+    found, hints = [], typing.get_type_hints(type(section))
+    for f in dataclasses.fields(section):
+        value = getattr(section, f.name)
+        if dataclasses.is_dataclass(value):
+            found += _lists_of_numbers(value, f"{prefix}{f.name}.")
+        elif typing.get_origin(hints[f.name]) is list and typing.get_args(hints[f.name]) in ((int,), (float,)):
+            found.append((f"{prefix}{f.name}", value))
+    return found
 
 
 def _unknown_keys(given: dict, known: dict, prefix: str = "") -> list[str]:
