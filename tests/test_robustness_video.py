@@ -173,3 +173,7 @@ def test_rendering_without_a_headless_backend_says_what_to_set(tmp_path):
                    env={**env, "MUJOCO_GL": "glfw"})
     assert cli.returncode == 2 and "Traceback" not in cli.stderr
     assert "dexrl-eval: error: MuJoCo renders with glfw, which needs a display: set MUJOCO_GL=egl" in cli.stderr
+    unknown = eval_cli("task=door", f"policy={policy}", env={**env, "MUJOCO_GL": "foo"})  # mujoco's import refuses it
+    assert unknown.returncode == 2 and unknown.stderr == (
+        "dexrl: error: MUJOCO_GL=foo is not a renderer MuJoCo knows: egl, osmesa, glx, glfw (egl, headless, when it "
+        "is not set)\n")
