@@ -30,5 +30,9 @@ hydra:
     subdir: ${dexrl.run_name:${task.name},${algo.name},${reward.type},${dexrl.demos_read:${algo},${demos.name}}}/seed${seed}
   job:
     chdir: false
+  callbacks:
+    run_folder:  # refused before Hydra makes it, if it cannot be written
+      _target_: dexrl.cli._hydra.RunFolderCheck
+      prog: dexrl
   help:
     header: ${dexrl.help:dexrl.cli.train,algo,demos,reward,task,hydra/launcher}

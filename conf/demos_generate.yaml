@@ -17,5 +17,9 @@ hydra:
     dir: outputs/demos/generate/${task.name}/${now:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false
+  callbacks:
+    run_folder:  # refused before Hydra makes it, if it cannot be written
+      _target_: dexrl.cli._hydra.RunFolderCheck
+      prog: dexrl-demos
   help:
     header: ${dexrl.help:dexrl.cli.demos,task}

@@ -15,5 +15,9 @@ hydra:
     dir: outputs/eval/${task.name}/${now:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false
+  callbacks:
+    run_folder:  # refused before Hydra makes it, if it cannot be written
+      _target_: dexrl.cli._hydra.RunFolderCheck
+      prog: dexrl-eval
   help:
     header: ${dexrl.help:dexrl.cli.eval,task,reward}

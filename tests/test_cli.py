@@ -114,6 +114,21 @@ def test_a_required_value_left_out_is_named_with_how_to_give_it(tmp_path):
     assert not list(tmp_path.glob("outputs/eval/*/*/episodes.json"))
 
 
+def test_a_run_folder_that_cannot_be_made_is_refused_before_hydra_makes_it(tmp_path):
+    """A file where the folder should be: one line naming the setting, not Hydra's traceback from mkdir."""
+    blocker = tmp_path / "afile"
+    blocker.write_text("a user's file\n")
+    for command, *args, key in (("train", "iterations=1", f"hydra.run.dir={blocker}/run", "hydra.run.dir"),
+                                ("train", "-m", "seed=0,1", f"hydra.sweep.dir={blocker}", "hydra.sweep.dir"),
+                                ("eval", "policy=x", f"hydra.run.dir={blocker}", "hydra.run.dir"),
+                                ("demos", "replay", "path=x", f"hydra.run.dir={blocker}/replay", "hydra.run.dir")):
+        p = dexrl_command(command, *args, cwd=tmp_path)
+        prog = {"train": "dexrl", "eval": "dexrl-eval", "demos": "dexrl-demos"}[command]
+        assert p.returncode == 2 and p.stderr.startswith(f"{prog}: error: {key}="), p.stderr
+        assert p.stderr.endswith(f": {blocker} is a file, not a folder to write into\n"), p.stderr
+    assert blocker.read_text() == "a user's file\n" and sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
 def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):
     p = dexrl_command("demos", "replya", cwd=tmp_path)
     assert p.returncode == 2 and "expected a command (replay, generate), got 'replya'" in p.stderr

@@ -4,16 +4,19 @@ import dataclasses
 import difflib
 import importlib
 import os
+import sys
 import typing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
+from hydra.experimental.callback import Callback
 from omegaconf import MISSING, OmegaConf
 
 from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig,
                       demos_read, run_name)
+from .._atomic import check_writable_folder
 from ._errors import friendly_errors, sweeping
 
 __all__ = ["CONF_DIR", "friendly_errors", "register_configs", "typed_config"]
@@ -104,6 +107,28 @@ def _keys(tree: dict, prefix: str = "") -> list[str]:
     """The dotted names of tree's values, not of its sections: a key given where none is known is one of them."""
     return [k for key, value in tree.items()
             for k in (_keys(value, f"{prefix}{key}.") if isinstance(value, dict) and value else [f"{prefix}{key}"])]
+
+
+class RunFolderCheck(Callback):
+    """Refuses a run (or sweep) folder that cannot be made or written, before Hydra makes it and opens its log
+    there, which would fail with a traceback (a file in its place, a read-only disk). conf/'s commands name it in
+    hydra.callbacks, with the command's name for the message."""
+
+    def __init__(self, prog: str) -> None:
+        self.prog = prog
+
+    def on_run_start(self, config, **kwargs) -> None:
+        self._check(config.hydra.run.dir, "hydra.run.dir")
+
+    def on_multirun_start(self, config, **kwargs) -> None:
+        self._check(config.hydra.sweep.dir, "hydra.sweep.dir")
+
+    def _check(self, folder: str, key: str) -> None:
+        try:
+            check_writable_folder(Path(folder), f"{key}={folder}")
+        except ValueError as e:  # Hydra prints a traceback for an exception here: exit as friendly_errors does
+            print(f"{self.prog}: error: {e}", file=sys.stderr)
+            sys.exit(2)
 
 
 @dataclass
