@@ -522,13 +522,18 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path, caplog):
     assert not (tmp_path / "x.hdf5").exists() and not (tmp_path / "unused").exists()
     # an out= that could not be written is refused before any rollout (the policy is not even looked for)
     (tmp_path / "a_file").write_text("")
+    (tmp_path / "notes.h5").write_text("a user's notes\n")  # an .h5 that holds no demos: kept
     for out, expected in ((tmp_path / "mine", r"is a folder; expected a file name such as .*mine/demos\.hdf5"),
+                          (tmp_path / "notes.h5", r" exists and is not a dexrl demo file: dexrl-demos generate "
+                                                  r"replaces only the demos it wrote; remove the file or choose "
+                                                  r"another out$"),
                           (tmp_path / "d.pickle", r"expected an HDF5 file name ending in \.hdf5 or \.h5"),
                           (tmp_path / "a_file" / "d.hdf5", r"a_file is a file, not a folder to write into$"),
                           (Path("/sys/d.hdf5"), r"cannot write into /sys \((Permission denied|Operation not permitted)\)$")):
         bad = GenerateConfig(task=TaskConfig("hammer"), policy="/nowhere.pt", out=str(out))
         with pytest.raises(ValueError, match=rf"^out={re.escape(str(out))}.*{expected}"):
             generate_file(bad, tmp_path / "unused")
+    assert (tmp_path / "notes.h5").read_text() == "a user's notes\n"
 
 
 def test_replay_from_python_refuses_a_skip_the_cli_refuses():

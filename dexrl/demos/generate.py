@@ -29,6 +29,7 @@ from ..envs import TASKS, check_task, make_env
 from ..policies import load_task_policy
 from ..policies.gaussian_mlp import check_sizes
 from . import HDF5_SUFFIXES, expert_demos_file, save_demos
+from .store import FORMAT, demo_file_attrs
 
 LOGGER = logging.getLogger(__name__)
 
@@ -151,6 +152,14 @@ def check_output_file(out: Path) -> None:
     if out.suffix.lower() not in HDF5_SUFFIXES:
         raise ValueError(f"out={out}: expected an HDF5 file name ending in {' or '.join(HDF5_SUFFIXES)}")
     check_writable_folder(out.absolute().parent, f"out={out}")
+    if out.exists():  # replaced only if it holds demos dexrl-demos wrote: never a user's other file
+        try:
+            written_here = demo_file_attrs(out).get("format") == FORMAT
+        except ValueError:  # not HDF5, or damaged
+            written_here = False
+        if not written_here:
+            raise ValueError(f"out={out} exists and is not a dexrl demo file: dexrl-demos generate replaces only "
+                             "the demos it wrote; remove the file or choose another out")
 
 
 def generate_file(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateResult]:
