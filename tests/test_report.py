@@ -5,6 +5,7 @@ import json
 import re
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ from dexrl.report.figures import method_colors
 from dexrl.report.grid import write_grid
 from dexrl.experiment.experiment import claim_run_folder
 from dexrl.report.html import _video
-from dexrl.report.runs import Skipped, read_run
+from dexrl.report.runs import Skipped, label_variants, read_run
 
 
 
@@ -194,6 +195,28 @@ def test_a_run_read_from_hydras_config_for_want_of_its_own_says_so(tmp_path):
         "its settings are read from .hydra/config.yaml"]
     (run / "config.json").unlink()
     assert read_run(run).warnings == ["config: no config.json; its settings are read from .hydra/config.yaml"]
+
+
+def test_a_run_without_a_readable_config_is_labelled_config_unknown_not_with_the_defaults(tmp_path):
+    """Its summary names the method; its settings are unknown, so it is a row of its own, said so."""
+    for seed, algo_config in ((0, {"step_size": 0.2}), (1, {"step_size": 0.1})):
+        write_run(tmp_path, "door", "dapg", "sparse", seed, n=30, algo_config=algo_config.items())
+    lost = write_run(tmp_path, "door", "dapg", "sparse", 2, n=40)
+    (lost / "config.json").unlink()
+    runs = [read_run(r) for r in sorted((tmp_path / "door-dapg-sparse").iterdir())]
+    label_variants(runs)
+    assert [r.variant for r in runs] == ["algo.step_size=0.2", "algo.step_size=0.1", "config unknown"]
+    assert runs[2].warnings == ["config: no config.json or .hydra/config.yaml"]
+
+
+def test_curves_with_nan_values_leave_gaps_without_numpy_warnings(tmp_path):
+    write_run(tmp_path, "door", "dapg", "sparse", 0, train=[float("nan"), 0.5])
+    write_run(tmp_path, "door", "dapg", "sparse", 1, train=[float("nan"), 0.7])
+    runs = [read_run(r) for r in sorted((tmp_path / "door-dapg-sparse").iterdir())]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        curve = band(runs, "train/success_rate")
+    assert np.isnan(curve.mean[0]) and curve.mean[1] == pytest.approx(0.6) and curve.high[1] == 0.7
 
 
 def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
@@ -514,13 +537,18 @@ def test_dexrl_eval_folders_show_their_result_and_name_their_damaged_files(tmp_p
     (damaged / "episodes.json").write_text(json.dumps(result))
     (damaged / "robustness.csv").write_text("mass_scale,size_scale\n1,1\n")
     (empty / "episodes.json").write_text("[1, 2]")
+    wrong = tmp_path / "eval" / "wrong"  # a success rate that is no fraction: not shown as if it were one
+    wrong.mkdir()
+    (wrong / "episodes.json").write_text(json.dumps({**result, "success_rate": "x"}))
     report = write_report([tmp_path], tmp_path / "out")
     shown = {e.path: e for e in report.evaluations}
     assert shown[good].result == {k: v for k, v in result.items() if k != "per_episode"} and not shown[good].warnings
     (warning,) = shown[damaged].warnings
     assert warning.startswith(f"{damaged / 'robustness.csv'} is not a robustness grid with columns mass_scale, "
                               "size_scale, success_rate")
-    assert [(s.path, s.reason) for s in report.skipped] == [(empty, "episodes.json is unreadable (not a JSON object)")]
+    assert sorted((s.path, s.reason) for s in report.skipped) == [
+        (empty, "episodes.json is unreadable (not a JSON object)"),
+        (wrong, "episodes.json is unreadable (its success_rate is not a fraction: 'x')")]
     html = (tmp_path / "out" / "report.html").read_text()
     assert "<td>0.87</td>" in html and "<td>2345.6</td>" in html and "door.pt" in html
 

@@ -1,5 +1,6 @@
 """Learning curves over seeds: at each iteration, the mean and the min–max of the seeds that logged it."""
 
+import warnings
 from dataclasses import dataclass
 from typing import Optional
 
@@ -51,7 +52,9 @@ def band(runs: list[Run], curve: str, x: str = "iterations") -> Optional[Band]:
         if x == "iterations":  # only the iterations a seed logged
             inside &= np.isin(grid, xs)
         row[inside] = np.interp(grid[inside], xs, ys)
-    return Band(grid, np.nanmean(stacked, 0), np.nanmin(stacked, 0), np.nanmax(stacked, 0), logged, running)
+    with warnings.catch_warnings():  # a point no seed has a number for (each logged nan) stays nan: a gap
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return Band(grid, np.nanmean(stacked, 0), np.nanmin(stacked, 0), np.nanmax(stacked, 0), logged, running)
 
 
 def bands_by_task(runs: list[Run], curve: str, x: str) -> dict[str, dict[tuple, Band]]:

@@ -29,6 +29,9 @@ def read_evaluation(path: Path) -> Union[Evaluation, Skipped]:
             result = json.loads((path / EPISODES).read_text())
             if not isinstance(result, dict):
                 raise ValueError("not a JSON object")
+            rate = result.get("success_rate")
+            if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 <= rate <= 1:
+                raise ValueError(f"its success_rate is not a fraction: {rate!r}")
             result.pop("per_episode", None)
         except (OSError, ValueError) as e:
             result = None

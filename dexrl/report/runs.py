@@ -76,7 +76,7 @@ class Run:
         flat = {k: top[k] for k in algo_run_settings(self.config.get("algo") or {}) if top.get(k) is not None}
         for section in VARIANT_SECTIONS:
             values = self.config.get(section) or {}
-            if section == "algo" and isinstance(values, dict):  # settings added since: the run had their defaults
+            if section == "algo" and isinstance(values, dict) and values:  # added since: the run had their defaults
                 values = completed_algo(values)
             for k, v in values.items():
                 flat[f"{section}.{k}"] = _scale(v) if section == "task" else v
@@ -130,7 +130,8 @@ def label_variants(runs: list[Run]) -> None:
     for run in runs:
         s = settings[id(run)]
         keys = sorted(task_keys[run.base_key] | other_keys[run.base_key[1:]])
-        run.variant = ", ".join(f"{k}={s[k]}" for k in keys if k in s)
+        # a run without a readable config: its settings unknown, not the defaults
+        run.variant = ", ".join(f"{k}={s[k]}" for k in keys if k in s) if run.config else "config unknown"
 
 
 def _get(tree: dict, dotted: str):
