@@ -3,6 +3,7 @@
 import copy
 import json
 import logging
+import re
 from pathlib import Path
 
 import pytest
@@ -114,6 +115,13 @@ def test_ddpgfd_refuses_demos_without_initial_states_before_building_envs(tmp_pa
     monkeypatch.setattr(experiment, "make_env", lambda *a, **k: pytest.fail("an env was built"))
     with pytest.raises(ValueError, match=rf"cannot replay demo file {path}: 2 of 2 demos .* "
                                          r"record no whole initial state for door"):
+        Experiment(composed("algo=ddpgfd", "reward=sparse", *TINY, f"demos.path={path}"), tmp_path / "run")
+    demos = load_demos(DOOR_DEMOS, "door")[:2]
+    for demo in demos:  # another model's states
+        demo["init_state_dict"]["qpos"] = demo["init_state_dict"]["qpos"][:28]
+    path = save_demos(tmp_path / "other-model.hdf5", demos, "door")
+    with pytest.raises(ValueError, match=re.escape(f"cannot replay demo file {path}: demo 0's recorded qpos has "
+                                                   "shape (28,), door's model has 30 values")):
         Experiment(composed("algo=ddpgfd", "reward=sparse", *TINY, f"demos.path={path}"), tmp_path / "run")
 
 

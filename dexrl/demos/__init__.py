@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from ..envs import TASKS, check_task
+from ..envs.model import load_model
 from .hand_dapg import load_hand_dapg_demos
 from .minari import DatasetNotFoundError, find_minari_dataset, is_dataset_id
 from .store import demo_file_attrs, read_hdf5_episodes, save_demos
@@ -118,6 +119,12 @@ def check_replayable(demos: list[dict], source, task: str) -> None:
         raise ValueError(f"cannot replay {source}: {len(missing)} of {len(demos)} demos (first: demo {missing[0]}) "
                          f"record no whole initial state for {task} (demo {missing[0]} lacks {', '.join(lacks)}; "
                          f"expected {', '.join(needed)} in infos or init_state_dict)")
+    model = load_model(task)
+    for i, demo in enumerate(demos):
+        for key, size in (("qpos", model.nq), ("qvel", model.nv)):
+            if np.shape(demo["init_state_dict"][key]) != (size,):
+                raise ValueError(f"cannot replay {source}: demo {i}'s recorded {key} has shape "
+                                 f"{np.shape(demo['init_state_dict'][key])}, {task}'s model has {size} values")
 
 
 def demos_fingerprint(demos: list[dict]) -> str:
