@@ -12,6 +12,7 @@ Their defaults are the paper's DAPG (algo PolicyGradientConfig()), which reads d
 
 import math
 import os
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, ClassVar, Optional
@@ -110,7 +111,12 @@ PAPER_DEMOS = ("human", "none")  # demos.name of the paper's runs: its human dem
 
 
 def run_name(task: str, algo: str, reward: str, demos: str) -> str:
-    """A run's folder name: <task>-<algo>-<reward>, plus -<demos>demos unless they are the paper's."""
+    """A run's folder name: <task>-<algo>-<reward>, plus -<demos>demos unless they are the paper's; each a
+    plain name (algo.name=../x would put the run outside outputs/runs)."""
+    for key, name in (("task.name", task), ("algo.name", algo), ("reward.type", reward), ("demos.name", demos)):
+        if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", str(name)):
+            raise ValueError(f"{key} must be a plain name (letters, digits, _, - and .; it names the run's folder), "
+                             f"got {name!r}")
     suffix = "" if demos in PAPER_DEMOS else f"-{demos}demos"
     return f"{task}-{algo}-{reward}{suffix}"
 

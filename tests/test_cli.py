@@ -127,6 +127,13 @@ def test_a_run_folder_that_cannot_be_made_is_refused_before_hydra_makes_it(tmp_p
         assert p.returncode == 2 and p.stderr.startswith(f"{prog}: error: {key}="), p.stderr
         assert p.stderr.endswith(f": {blocker} is a file, not a folder to write into\n"), p.stderr
     assert blocker.read_text() == "a user's file\n" and sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+    deeper = tmp_path / "deep" / "er"
+    deeper.mkdir(parents=True)
+    for args in (["iterations=1"], ["-m", "seed=0,1"]):  # a name that would put the run outside outputs/runs
+        p = dexrl_command("train", *args, "algo.name=../../x", cwd=deeper)
+        assert p.returncode == 2 and p.stderr == ("dexrl: error: algo.name must be a plain name (letters, digits, _, "
+                                                  "- and .; it names the run's folder), got '../../x'\n"), p.stderr
+    assert not list(deeper.iterdir()) and not list((tmp_path / "deep").glob("x*"))
 
 
 def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):

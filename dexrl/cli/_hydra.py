@@ -13,10 +13,12 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from hydra.experimental.callback import Callback
 from omegaconf import MISSING, OmegaConf
+from omegaconf.errors import InterpolationResolutionError, OmegaConfBaseException
 
 from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig,
                       demos_read, run_name)
 from .._atomic import check_writable_folder
+from .._errors import first_line
 from ._errors import friendly_errors, sweeping
 
 __all__ = ["CONF_DIR", "friendly_errors", "register_configs", "typed_config"]
@@ -109,6 +111,9 @@ def _keys(tree: dict, prefix: str = "") -> list[str]:
             for k in (_keys(value, f"{prefix}{key}.") if isinstance(value, dict) and value else [f"{prefix}{key}"])]
 
 
+RESOLVER_VALUE_ERROR = "ValueError raised while resolving interpolation: "  # OmegaConf's, before a resolver's message
+
+
 class RunFolderCheck(Callback):
     """Refuses a run (or sweep) folder that cannot be made or written, before Hydra makes it and opens its log
     there, which would fail with a traceback (a file in its place, a read-only disk). conf/'s commands name it in
@@ -118,17 +123,27 @@ class RunFolderCheck(Callback):
         self.prog = prog
 
     def on_run_start(self, config, **kwargs) -> None:
-        self._check(config.hydra.run.dir, "hydra.run.dir")
+        self._check(config, "run.dir")
 
     def on_multirun_start(self, config, **kwargs) -> None:
-        self._check(config.hydra.sweep.dir, "hydra.sweep.dir")
+        self._check(config, "sweep.dir")
+        try:  # the jobs' folders: a name run_name refuses (a swept one only shows in its job)
+            OmegaConf.select(config.hydra, "sweep.subdir", throw_on_resolution_failure=True)
+        except InterpolationResolutionError as e:
+            if str(e).startswith(RESOLVER_VALUE_ERROR):
+                self._refuse(e)  # else (hydra.job.num, say) only a job can resolve it
 
-    def _check(self, folder: str, key: str) -> None:
+    def _check(self, config, key: str) -> None:
         try:
-            check_writable_folder(Path(folder), f"{key}={folder}")
-        except ValueError as e:  # Hydra prints a traceback for an exception here: exit as friendly_errors does
-            print(f"{self.prog}: error: {e}", file=sys.stderr)
-            sys.exit(2)
+            folder = OmegaConf.select(config.hydra, key, throw_on_resolution_failure=True)  # run_name may refuse
+            check_writable_folder(Path(folder), f"hydra.{key}={folder}")
+        except (ValueError, OmegaConfBaseException) as e:
+            self._refuse(e)
+
+    def _refuse(self, e: Exception) -> None:
+        """Exit as friendly_errors does: Hydra would print a traceback for an exception raised here."""
+        print(f"{self.prog}: error: {first_line(e).removeprefix(RESOLVER_VALUE_ERROR)}", file=sys.stderr)
+        sys.exit(2)
 
 
 @dataclass
