@@ -33,9 +33,10 @@ def _agent_class(cfg):
 def algorithm_checks(cfg, task) -> list[tuple]:
     """refuse_bad_values' checks of an algo config for a task (its TaskSpec: the sizes of its networks' inputs
     and outputs): the family's own, then each float finite and the networks within memory."""
+    # a critic's inputs and a policy's outputs: no smaller than either network
+    networks = mlp_memory(cfg.hidden_sizes, task.obs_dim + task.act_dim, task.act_dim)
     return [*_agent_class(cfg).checks(cfg, task), *finite_checks("algo", cfg),
-            memory_check("algo.hidden_sizes", cfg.hidden_sizes, mlp_memory(cfg.hidden_sizes, task.obs_dim + task.act_dim,
-                                                                           task.act_dim))]
+            memory_check("algo.hidden_sizes", cfg.hidden_sizes, networks)]
 
 
 def build_agent(cfg, env, demos=None):

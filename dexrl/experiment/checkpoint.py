@@ -27,7 +27,8 @@ def load_checkpoint(path: Path, required: Sequence[str] = ()) -> dict:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # truncated, overwritten or not a checkpoint: torch's errors vary
-        raise ValueError(f"checkpoint {path} cannot be read ({first_line(e)}): {unusable_checkpoint_fix(path)}") from None
+        fix = unusable_checkpoint_fix(path)
+        raise ValueError(f"checkpoint {path} cannot be read ({first_line(e)}): {fix}") from None
     missing = [key for key in required if not isinstance(state, dict) or key not in state]
     if missing:
         raise ValueError(f"checkpoint {path} is not a dexrl run's checkpoint (it has no {', '.join(missing)}): "
