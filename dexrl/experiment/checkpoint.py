@@ -38,6 +38,7 @@ def load_checkpoint(path: Path, required: Sequence[str] = ()) -> dict:
 
 def unusable_checkpoint_fix(path: Path) -> str:
     """What to do about a checkpoint that cannot be resumed from: fall back to the one before it, if any."""
-    older = [p for p in checkpoints(path.parent) if p.name < path.name]
+    found = checkpoints(path.parent)
+    older = found[:found.index(path)] if path in found else []
     return (f"remove it to resume from the one before, {older[-1]}" if older else
             "remove it (and resume=true starts the run afresh), or choose another run folder")
