@@ -13,7 +13,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from PIL import Image
-from commands import REPO, eval_cli
+from commands import REPO, eval_cli, report_cli
 from shared_data import expert, needs_shared
 
 from dexrl.cli._hydra import CONF_DIR, register_configs
@@ -175,5 +175,7 @@ def test_rendering_without_a_headless_backend_says_what_to_set(tmp_path):
     assert "dexrl-eval: error: MuJoCo renders with glfw, which needs a display: set MUJOCO_GL=egl" in cli.stderr
     unknown = eval_cli("task=door", f"policy={policy}", env={**env, "MUJOCO_GL": "foo"})  # mujoco's import refuses it
     assert unknown.returncode == 2 and unknown.stderr == (
-        "dexrl: error: MUJOCO_GL=foo is not a renderer MuJoCo knows: egl, osmesa, glx, glfw (egl, headless, when it "
-        "is not set)\n")
+        "dexrl-eval: error: MUJOCO_GL=foo is not a renderer MuJoCo knows: egl, osmesa, glx, glfw (egl, headless, "
+        "when it is not set)\n")
+    report = report_cli("--help", env={**env, "MUJOCO_GL": "foo"})  # no MuJoCo there: not its business
+    assert report.returncode == 0 and report.stdout.startswith("usage: dexrl-report")

@@ -22,6 +22,10 @@
 import sys
 from pathlib import Path
 
+from . import refuse_unknown_renderer
+
+refuse_unknown_renderer("dexrl-demos")  # before the imports below load MuJoCo
+
 import hydra
 from hydra.core.hydra_config import HydraConfig
 

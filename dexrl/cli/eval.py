@@ -14,6 +14,10 @@ episodes.json in its run folder.
 import statistics
 from pathlib import Path
 
+from . import refuse_unknown_renderer
+
+refuse_unknown_renderer("dexrl-eval")  # before the imports below load MuJoCo
+
 import hydra
 from hydra.core.hydra_config import HydraConfig
 

@@ -18,6 +18,10 @@ import sys
 import warnings
 from pathlib import Path
 
+from . import refuse_unknown_renderer
+
+refuse_unknown_renderer("dexrl")  # before the imports below load MuJoCo
+
 import hydra
 from hydra.core.hydra_config import HydraConfig
 
