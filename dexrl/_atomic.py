@@ -36,7 +36,10 @@ def check_writable_folder(folder: Path, what: str) -> None:
     still to be made): a file made there and removed, since permission bits do not tell (root, read-only
     mounts). what names the setting, e.g. "out=demos.hdf5"."""
     folder = Path(folder).absolute()
-    existing = next(p for p in (folder, *folder.parents) if p.exists())
+    try:
+        existing = next(p for p in (folder, *folder.parents) if p.exists())
+    except OSError as e:  # a name too long to look up, say
+        raise ValueError(f"{what}: {e.strerror or first_line(e)}") from None
     if not existing.is_dir():
         raise ValueError(f"{what}: {existing} is a file, not a folder to write into")
     try:

@@ -110,13 +110,18 @@ class DemosConfig:
 PAPER_DEMOS = ("human", "none")  # demos.name of the paper's runs: its human demonstrations, or none
 
 
+class RunNameRefused(ValueError):
+    """A part of a run's folder name that is no plain name."""
+
+
 def run_name(task: str, algo: str, reward: str, demos: str) -> str:
     """A run's folder name: <task>-<algo>-<reward>, plus -<demos>demos unless they are the paper's; each a
-    plain name (algo.name=../x would put the run outside outputs/runs)."""
+    plain name (a / would nest the run where dexrl-report and a sweep's resume do not look for it, and
+    algo.name=../../../x put it outside outputs/)."""
     for key, name in (("task.name", task), ("algo.name", algo), ("reward.type", reward), ("demos.name", demos)):
         if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", str(name)):
-            raise ValueError(f"{key} must be a plain name (letters, digits, _, - and .; it names the run's folder), "
-                             f"got {name!r}")
+            raise RunNameRefused(f"{key} must be a plain name (letters, digits, _, - and .; it names the run's "
+                                 f"folder), got {name!r}")
     suffix = "" if demos in PAPER_DEMOS else f"-{demos}demos"
     return f"{task}-{algo}-{reward}{suffix}"
 

@@ -127,13 +127,26 @@ def test_a_run_folder_that_cannot_be_made_is_refused_before_hydra_makes_it(tmp_p
         assert p.returncode == 2 and p.stderr.startswith(f"{prog}: error: {key}="), p.stderr
         assert p.stderr.endswith(f": {blocker} is a file, not a folder to write into\n"), p.stderr
     assert blocker.read_text() == "a user's file\n" and sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
-    deeper = tmp_path / "deep" / "er"
-    deeper.mkdir(parents=True)
-    for args in (["iterations=1"], ["-m", "seed=0,1"]):  # a name that would put the run outside outputs/runs
-        p = dexrl_command("train", *args, "algo.name=../../x", cwd=deeper)
+    for args in (["iterations=1"], ["-m", "seed=0,1"]):  # a name that would nest the run where nothing looks
+        p = dexrl_command("train", *args, "algo.name=../../x", cwd=tmp_path)
         assert p.returncode == 2 and p.stderr == ("dexrl: error: algo.name must be a plain name (letters, digits, _, "
                                                   "- and .; it names the run's folder), got '../../x'\n"), p.stderr
-    assert not list(deeper.iterdir()) and not list((tmp_path / "deep").glob("x*"))
+    long = tmp_path / ("a" * 300) / "run"
+    p = dexrl_command("train", f"hydra.run.dir={long}", cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr == f"dexrl: error: hydra.run.dir={long}: File name too long\n", p.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]  # no outputs/ either
+
+
+def test_the_folder_check_leaves_hydras_own_interpolations_as_hydra_resolves_them(tmp_path):
+    """${hydra:...} in a run folder resolves (Hydra's config is set for the check), and a sweep's ${now:...}
+    subfolders stay one per job (the check resolves a copy, whose cached time the jobs do not share)."""
+    run = dexrl_command("train", "iterations=-1", f"hydra.run.dir={tmp_path}/runs/${{hydra:runtime.choices.algo}}",
+                        cwd=tmp_path)
+    assert run.returncode == 2 and "dexrl: error: iterations must be >= 0, got -1" in run.stderr  # the run's own
+    assert [p.name for p in (tmp_path / "runs").iterdir()] == ["dapg_tuned"]
+    dexrl_command("train", "-m", "seed=0,1", "iterations=-1", f"hydra.sweep.dir={tmp_path}/sweep",
+                  "hydra.sweep.subdir=${now:%H-%M-%S-%f}", cwd=tmp_path)
+    assert len([p for p in (tmp_path / "sweep").iterdir() if p.is_dir()]) == 2
 
 
 def test_demos_cli_refuses_unknown_command_and_bad_files(tmp_path):

@@ -523,10 +523,12 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path, caplog):
     # an out= that could not be written is refused before any rollout (the policy is not even looked for)
     (tmp_path / "a_file").write_text("")
     (tmp_path / "notes.h5").write_text("a user's notes\n")  # an .h5 that holds no demos: kept
+    h5py.File(tmp_path / "other.hdf5", "w").close()  # HDF5, but not dexrl's demos
     for out, expected in ((tmp_path / "mine", r"is a folder; expected a file name such as .*mine/demos\.hdf5"),
-                          (tmp_path / "notes.h5", r" exists and is not a dexrl demo file: dexrl-demos generate "
-                                                  r"replaces only the demos it wrote; remove the file or choose "
-                                                  r"another out$"),
+                          (tmp_path / "notes.h5", r" exists and cannot be read as a dexrl demo file \(.*\): "
+                                                  r"dexrl-demos generate replaces only the demos it wrote; remove "
+                                                  r"the file or choose another out$"),
+                          (tmp_path / "other.hdf5", r" exists and is not a dexrl demo file: dexrl-demos generate"),
                           (tmp_path / "d.pickle", r"expected an HDF5 file name ending in \.hdf5 or \.h5"),
                           (tmp_path / "a_file" / "d.hdf5", r"a_file is a file, not a folder to write into$"),
                           (Path("/sys/d.hdf5"), r"cannot write into /sys \((Permission denied|Operation not permitted)\)$")):

@@ -121,7 +121,7 @@ def test_bad_config_is_refused_at_start(tmp_path):
     ("config", ["algo=ddpg", "algo.hidden_sizes=[[400],300]"], "algo.hidden_sizes must be a list of numbers, got "
                                                                "[[400], 300]"),
 ])
-def test_keys_added_with_plus_that_no_setting_reads_are_refused(config_name, overrides, message):
+def test_keys_added_with_plus_and_lists_inside_lists_of_numbers_are_refused(config_name, overrides, message):
     """+key=value is Hydra's advice for a key it does not know (algo.stepsize): the key would be dropped unread.
     And a list within a list of numbers, which Hydra lets through."""
     register_configs()

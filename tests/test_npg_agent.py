@@ -226,9 +226,10 @@ def test_advantages_and_value_targets_against_a_hand_computation():
     assert torch.equal(step_count, batch["step_count"][batch["mask"]]) and len(step_count) == drop + 1 + T
 
 
-def test_every_npg_option_reaches_the_part_that_uses_it():
-    """Each setting away from its default, read back from the optimizer, estimator, loss, fitter and policy
-    (the tests of those parts check what each setting does)."""
+def test_the_npg_options_of_its_parts_reach_them():
+    """Each setting of the optimizer, estimator, loss, fitter and policy away from its default, read back from
+    the part (the tests of those parts check what each does; the BC and advantage settings act in pretrain and
+    update, whose tests set them)."""
     env = make_env("door", num_envs=1, seed=0, threads=1)
     cfg = PolicyGradientConfig(bc_epochs=0, lam0=0.3, lam1=0.8, weighting="constant", step_size=0.2, damping=0.02,
                                cg_iters=7, step_rule="kl", cg_init="gradient", cg_stop="absolute", gamma=0.9,

@@ -1,5 +1,6 @@
 """What every Hydra entry point shares: where conf/ is, the schemas, the resolvers, the typed config."""
 
+import copy
 import dataclasses
 import difflib
 import importlib
@@ -11,12 +12,13 @@ from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
+from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 from omegaconf import MISSING, OmegaConf
-from omegaconf.errors import InterpolationResolutionError, OmegaConfBaseException
+from omegaconf.errors import InterpolationResolutionError
 
 from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig,
-                      demos_read, run_name)
+                      RunNameRefused, demos_read, run_name)
 from .._atomic import check_writable_folder
 from .._errors import first_line
 from ._errors import friendly_errors, sweeping
@@ -111,13 +113,14 @@ def _keys(tree: dict, prefix: str = "") -> list[str]:
             for k in (_keys(value, f"{prefix}{key}.") if isinstance(value, dict) and value else [f"{prefix}{key}"])]
 
 
-RESOLVER_VALUE_ERROR = "ValueError raised while resolving interpolation: "  # OmegaConf's, before a resolver's message
+# OmegaConf's words before the message of an exception a resolver raised: run_name's refusal
+REFUSED_NAME = f"{RunNameRefused.__name__} raised while resolving interpolation: "
 
 
 class RunFolderCheck(Callback):
-    """Refuses a run (or sweep) folder that cannot be made or written, before Hydra makes it and opens its log
-    there, which would fail with a traceback (a file in its place, a read-only disk). conf/'s commands name it in
-    hydra.callbacks, with the command's name for the message."""
+    """Refuses a run (or sweep) folder that cannot be made or written, or whose name run_name refuses, before
+    Hydra makes it and opens its log there, which would fail with a traceback (a file in its place, a
+    read-only disk). conf/'s commands name it in hydra.callbacks, with the command's name for the message."""
 
     def __init__(self, prog: str) -> None:
         self.prog = prog
@@ -127,22 +130,26 @@ class RunFolderCheck(Callback):
 
     def on_multirun_start(self, config, **kwargs) -> None:
         self._check(config, "sweep.dir")
-        try:  # the jobs' folders: a name run_name refuses (a swept one only shows in its job)
-            OmegaConf.select(config.hydra, "sweep.subdir", throw_on_resolution_failure=True)
-        except InterpolationResolutionError as e:
-            if str(e).startswith(RESOLVER_VALUE_ERROR):
-                self._refuse(e)  # else (hydra.job.num, say) only a job can resolve it
+        self._check(config, "sweep.subdir", writable=False)  # the jobs' (a swept name shows only in its job)
 
-    def _check(self, config, key: str) -> None:
+    def _check(self, config, key: str, writable: bool = True) -> None:
+        config = copy.deepcopy(config)  # resolving caches ${now:...}, which every job's config would then share
+        HydraConfig.instance().set_config(config)  # for ${hydra:...}: Hydra sets it again before it runs a job
         try:
-            folder = OmegaConf.select(config.hydra, key, throw_on_resolution_failure=True)  # run_name may refuse
-            check_writable_folder(Path(folder), f"hydra.{key}={folder}")
-        except (ValueError, OmegaConfBaseException) as e:
-            self._refuse(e)
+            folder = OmegaConf.select(config.hydra, key, throw_on_resolution_failure=True)
+        except InterpolationResolutionError as e:
+            if str(e).startswith(REFUSED_NAME):
+                self._refuse(first_line(e).removeprefix(REFUSED_NAME))
+            return  # what else fails to resolve here (hydra.job.num in a sweep) Hydra resolves, or reports, itself
+        if writable:
+            try:
+                check_writable_folder(Path(folder), f"hydra.{key}={folder}")
+            except ValueError as e:
+                self._refuse(first_line(e))
 
-    def _refuse(self, e: Exception) -> None:
+    def _refuse(self, message: str) -> None:
         """Exit as friendly_errors does: Hydra would print a traceback for an exception raised here."""
-        print(f"{self.prog}: error: {first_line(e).removeprefix(RESOLVER_VALUE_ERROR)}", file=sys.stderr)
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
         sys.exit(2)
 
 

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from .._atomic import check_writable_folder
+from .._errors import first_line
 from ..config import GenerateConfig, fixed_scale, refuse_bad_values, seed_check, thread_checks
 from ..envs import TASKS, check_task, make_env
 from ..policies import load_task_policy
@@ -154,12 +155,12 @@ def check_output_file(out: Path) -> None:
     check_writable_folder(out.absolute().parent, f"out={out}")
     if out.exists():  # replaced only if it holds demos dexrl-demos wrote: never a user's other file
         try:
-            written_here = demo_file_attrs(out).get("format") == FORMAT
-        except ValueError:  # not HDF5, or damaged
-            written_here = False
+            written_here, why = demo_file_attrs(out).get("format") == FORMAT, "is not a dexrl demo file"
+        except ValueError as e:  # not HDF5, damaged, or not readable
+            written_here, why = False, f"cannot be read as a dexrl demo file ({first_line(e)})"
         if not written_here:
-            raise ValueError(f"out={out} exists and is not a dexrl demo file: dexrl-demos generate replaces only "
-                             "the demos it wrote; remove the file or choose another out")
+            raise ValueError(f"out={out} exists and {why}: dexrl-demos generate replaces only the demos it wrote; "
+                             "remove the file or choose another out")
 
 
 def generate_file(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateResult]:

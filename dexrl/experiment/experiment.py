@@ -312,7 +312,8 @@ class Experiment:
             self.agent.load_state_dict(state["agent"])
         except (KeyError, RuntimeError, TypeError, ValueError) as e:  # another algorithm's, or another task's sizes
             raise ValueError(f"checkpoint {path} does not fit this run's {self.cfg.algo.name} agent on "
-                             f"{self.cfg.task.name} ({first_line(e)}): it holds another run's state; "
+                             f"{self.cfg.task.name} ({first_line(e)}): it holds another run's state (or one an "
+                             f"older dexrl wrote for another agent); "
                              f"{unusable_checkpoint_fix(path)}") from None
         torch.set_rng_state(state["torch_rng"])
         self.env.set_rng_state(state["env_rng"])
