@@ -485,9 +485,9 @@ def test_cli_writes_the_report_and_refuses_a_missing_folder(sweep, tmp_path):
     assert unwritable.returncode == 2 and "Traceback" not in unwritable.stderr
     assert re.search(r"dexrl-report: error: --out /sys/report: cannot write into /sys \((Permission denied|"
                      r"Operation not permitted)\)", unwritable.stderr)  # sysfs, even for root
-    too_long = report_cli(str(sweep), "--out", "/tmp/" + "x" * 300)  # the OS's own error, one line
+    too_long = report_cli(str(sweep), "--out", "/tmp/" + "x" * 300)  # the OS's own error, one line naming --out
     assert too_long.returncode == 2 and "Traceback" not in too_long.stderr
-    assert too_long.stderr.startswith("dexrl-report: error: [Errno 36] File name too long: '/tmp/xxx")
+    assert too_long.stderr.startswith(f"dexrl-report: error: --out /tmp/{'x' * 300}: File name too long")
     (tmp_path / "empty").mkdir()  # e.g. a mistyped folder: no report that looks like one
     empty = report_cli(str(tmp_path / "empty"), "--out", str(tmp_path / "none"))
     assert empty.returncode == 2 and not (tmp_path / "none").exists()
