@@ -114,21 +114,36 @@ class RunNameRefused(ValueError):
     """A part of a run's folder name that is no plain name."""
 
 
+RUN_NAME_KEYS = ("task.name", "algo.name", "reward.type", "demos.name")  # the settings a run's folder name is made of
+
+
+def check_plain_name(key: str, name) -> None:
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", str(name)):
+        raise RunNameRefused(f"{key} must be a plain name (letters, digits, _, - and .; it names the run's "
+                             f"folder), got {name!r}")
+
+
 def run_name(task: str, algo: str, reward: str, demos: str) -> str:
     """A run's folder name: <task>-<algo>-<reward>, plus -<demos>demos unless they are the paper's; each a
     plain name (a / would nest the run where dexrl-report and a sweep's resume do not look for it, and
     algo.name=../../../x put it outside outputs/)."""
-    for key, name in (("task.name", task), ("algo.name", algo), ("reward.type", reward), ("demos.name", demos)):
-        if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", str(name)):
-            raise RunNameRefused(f"{key} must be a plain name (letters, digits, _, - and .; it names the run's "
-                                 f"folder), got {name!r}")
+    for key, name in zip(RUN_NAME_KEYS, (task, algo, reward, demos)):
+        check_plain_name(key, name)
     suffix = "" if demos in PAPER_DEMOS else f"-{demos}demos"
     return f"{task}-{algo}-{reward}{suffix}"
 
 
 def demos_read(algo: Mapping, demos: str) -> str:
-    """demos (a demos.name) if the algorithm config reads demonstrations, else none: what a run's folder names."""
-    return demos if saved_algo_config(dict(algo)).reads_demos() else "none"
+    """demos (a demos.name) if the algorithm config reads demonstrations, else none: what a run's folder names.
+    A key of no family (+algo.x=1) is left out here, so that the folder resolves: the run refuses it by name."""
+    algo = dict(algo)
+    family = max(ALGO_CONFIGS, key=lambda cls: len(algo.keys() & _field_names(cls)))
+    own = {k: v for k, v in algo.items() if k in _field_names(family)}
+    return demos if family(**{**family.saved_before, **own}).reads_demos() else "none"
+
+
+def _field_names(cls) -> set[str]:
+    return {f.name for f in fields(cls)}
 
 
 def saved_demos_name(demos: dict) -> str:
@@ -245,7 +260,7 @@ ALGO_CONFIGS = (PolicyGradientConfig, DDPGConfig)  # the algorithm families
 def saved_algo_config(algo: dict):
     """The typed config of a saved run's algo section (config.json): the family whose fields it holds."""
     for cls in ALGO_CONFIGS:
-        if set(algo) <= {f.name for f in fields(cls)}:
+        if set(algo) <= _field_names(cls):
             return cls(**{**cls.saved_before, **algo})
     raise ValueError(f"saved algo config {algo.get('name')!r} fits no algorithm family")
 

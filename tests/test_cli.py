@@ -127,14 +127,27 @@ def test_a_run_folder_that_cannot_be_made_is_refused_before_hydra_makes_it(tmp_p
         assert p.returncode == 2 and p.stderr.startswith(f"{prog}: error: {key}="), p.stderr
         assert p.stderr.endswith(f": {blocker} is a file, not a folder to write into\n"), p.stderr
     assert blocker.read_text() == "a user's file\n" and sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
-    for args in (["iterations=1"], ["-m", "seed=0,1"]):  # a name that would nest the run where nothing looks
-        p = dexrl_command("train", *args, "algo.name=../../x", cwd=tmp_path)
+    for args in (["iterations=1", "algo.name=../../x"], ["-m", "seed=0,1", "algo.name=../../x"],
+                 ["-m", "algo.name=ok,../../x"]):  # a name that would nest the run where nothing looks; swept too
+        p = dexrl_command("train", *args, cwd=tmp_path)
         assert p.returncode == 2 and p.stderr == ("dexrl: error: algo.name must be a plain name (letters, digits, _, "
                                                   "- and .; it names the run's folder), got '../../x'\n"), p.stderr
     long = tmp_path / ("a" * 300) / "run"
     p = dexrl_command("train", f"hydra.run.dir={long}", cwd=tmp_path)
     assert p.returncode == 2 and p.stderr == f"dexrl: error: hydra.run.dir={long}: File name too long\n", p.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]  # no outputs/ either
+
+
+def test_a_key_added_to_algo_is_named_by_the_run_not_lost_in_its_folders_name(tmp_path):
+    """The default run folder's name reads the whole algo section (does it read demos?): a key of no algorithm
+    family must not break it, so that the run refuses the key itself, with the closest setting."""
+    for algo, closest, folder in (("dapg", "step_size", "door-dapg-sparse-expertdemos"),
+                                  ("ddpg", "batch_size", "door-ddpg-sparse")):  # DDPG reads no demos
+        p = dexrl_command("train", f"algo={algo}", "reward=sparse", "demos=expert", "+algo.step_sizee=0.1",
+                          cwd=tmp_path)
+        assert p.returncode == 2 and p.stderr.startswith(
+            f"dexrl: error: unknown key algo.step_sizee (did you mean algo.{closest}?)"), p.stderr
+        assert (tmp_path / "outputs" / "runs" / folder / "seed0").is_dir()  # named as without the key
 
 
 def test_the_folder_check_leaves_hydras_own_interpolations_as_hydra_resolves_them(tmp_path):

@@ -13,12 +13,14 @@ from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.errors import HydraException
 from hydra.experimental.callback import Callback
 from omegaconf import MISSING, OmegaConf
 from omegaconf.errors import InterpolationResolutionError
 
 from ..config import (DDPGConfig, EvalConfig, ExperimentConfig, GenerateConfig, PolicyGradientConfig, ReplayConfig,
-                      RunNameRefused, demos_read, run_name)
+                      RUN_NAME_KEYS, RunNameRefused, check_plain_name, demos_read, run_name)
 from .._atomic import check_writable_folder
 from .._errors import first_line
 from ._errors import friendly_errors, sweeping
@@ -130,7 +132,26 @@ class RunFolderCheck(Callback):
 
     def on_multirun_start(self, config, **kwargs) -> None:
         self._check(config, "sweep.dir")
-        self._check(config, "sweep.subdir", writable=False)  # the jobs' (a swept name shows only in its job)
+        self._check(config, "sweep.subdir", writable=False)  # the jobs', with the values given once
+        self._check_swept_names(config)
+
+    def _check_swept_names(self, config) -> None:
+        """Each value of a swept name (algo.name=a,b/c): Hydra resolves a job's folder outside its handling of
+        the job's errors, so a refused name there would end the whole sweep with a traceback."""
+        if "dexrl.run_name" not in str(OmegaConf.to_container(config.hydra.sweep, resolve=False)["subdir"]):
+            return
+        for override in OverridesParser.create().parse_overrides(list(config.hydra.overrides.task)):
+            if override.key_or_group not in RUN_NAME_KEYS or not override.is_sweep_override():
+                continue
+            try:
+                values = list(override.sweep_iterator())
+            except HydraException:  # no list of values (interval(...)): Hydra's basic sweeper refuses it
+                continue
+            for value in values:
+                try:
+                    check_plain_name(override.key_or_group, getattr(value, "text", value))  # quoted: its text
+                except RunNameRefused as e:
+                    self._refuse(str(e))
 
     def _check(self, config, key: str, writable: bool = True) -> None:
         config = copy.deepcopy(config)  # resolving caches ${now:...}, which every job's config would then share
