@@ -350,6 +350,21 @@ def test_priorities_come_from_td_errors_and_demos_keep_their_bonus():
     assert sample["is_demo"].tolist() == [i < 2 for i in sample["index"].tolist()]
 
 
+def test_every_low_priority_transition_can_be_drawn():
+    """The point on the priority mass is drawn finer than float32's 2^-24 of the total: 2^16 transitions of
+    priority 2^-28 each (the total 1, with one of 1 - 2^-12) lie 16 to a float32 step, so only every 16th
+    could be drawn; in 2^20 draws about 256 land on them, in every one of the 16 positions within a step."""
+    light = 2 ** 16
+    torch.manual_seed(0)  # the memory's generator is drawn from torch's
+    memory = ReplayMemory(capacity=light + 1, batch_size=2 ** 20, prioritized=True, alpha=1.0, beta=0.5, eps=0.0)
+    memory.extend(transitions(range(light + 1), False))
+    memory.buffer.update_priority(torch.arange(light + 1), torch.tensor([2.0 ** -28] * light + [1 - 2.0 ** -12]))
+    drawn = memory.sample()["index"]
+    lights = drawn[drawn < light]
+    assert 150 < len(lights) < 400  # 2^20 x 2^-12 = 256 expected
+    assert sorted(set((lights % 16).tolist())) == list(range(16))
+
+
 def test_prioritized_memory_does_not_warn_of_torchrl_trees_it_does_not_use():
     """torchrl warns at every PrioritizedSampler when its compiled trees fail to load, as they do here."""
     from torchrl._extension import EXTENSION_WARNING

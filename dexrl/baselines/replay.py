@@ -50,6 +50,18 @@ class TorchPrioritizedSampler(PrioritizedSampler):
         self._sum_tree, self._min_tree = SumTree(self._max_capacity), MinTree(self._max_capacity)
         self._max_priority = None
 
+    def sample(self, storage, batch_size: int) -> tuple[torch.Tensor, dict]:
+        """torchrl's CPU sampling, with the point on the priority mass drawn in float64: torchrl draws it in
+        float32, on points 2^-24 of the total apart, and in a large memory most low priorities lie between two."""
+        self._maybe_init_from_storage(storage)
+        if len(storage) == 0:
+            raise RuntimeError("cannot sample from an empty replay memory")
+        p_sum, p_min = self._sum_tree.query(0, len(storage)), self._min_tree.query(0, len(storage))
+        mass = torch.rand(batch_size, dtype=torch.float64, generator=self._rng) * p_sum
+        index = self._sum_tree.scan_lower_bound(mass).clamp_max_(len(storage) - 1)
+        weight = torch.pow(self._sum_tree[index] / p_min, -self._beta)  # (p_i / p_min)^-beta
+        return index, {"priority_weight": weight}
+
     def state_dict(self) -> dict:
         max_priority, max_index = self._max_priority
         return {"sum": self._sum_tree.state_dict(), "min": self._min_tree.state_dict(),
