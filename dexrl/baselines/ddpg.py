@@ -4,7 +4,8 @@ Each iteration the loop samples `trajectories_per_iter` episodes with the
 noisy actor (the same unit as NPG's iterations), in rounds of `num_envs`
 episodes; after each round, observe() adds its valid steps to the replay
 memory and makes update_to_data gradient steps per new transition (the
-fraction carried to the next round), so collection and learning alternate
+fraction carried to the next round, and all of them while the memory holds
+less than a batch), so collection and learning alternate
 once per round: once per iteration with num_envs = trajectories_per_iter.
 A gradient step: a batch from the memory, DDPGfDLoss, one Adam step each
 for actor and critic, the soft target update, and with prioritized replay

@@ -42,7 +42,8 @@ def conjugate_gradient(
     so c·b gives c·x for any scale c. ``stop="absolute"``: mjrl's ``cg_solve``, which tests
     r·r < ``residual_tol`` after each iteration, so at least one is made; for a small b
     (b·b below the tolerance, e.g. DAPG's demo term alone once λ0 λ1^k has decayed) from
-    x0 = 0 that one iteration is the Cauchy step (bᵀb / bᵀAb) b instead of the ten-iteration solve.
+    x0 = 0 the first is the Cauchy step (bᵀb / bᵀAb) b, where CG stops unless its residual grew
+    past the tolerance (CG's residual need not fall at each iteration).
     A is never formed: for a policy it would be n_params² entries.
     """
     if stop not in CG_STOPS:
