@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 import re
 import subprocess
 import sys
@@ -124,7 +125,7 @@ def test_table_one_has_the_known_medians_spreads_and_hours(report):
         ("door", "dapg", "sparse", "12.0", "")]  # its own row: runs on other demos are not pooled
     dapg = rows["door", "dapg", "sparse"]
     assert (dapg["seeds"], dapg["n_median"], dapg["n_min"], dapg["n_max"]) == ("3", "44.0", "40.0", "inf")
-    assert dapg["n_per_seed"] == "40.0 44.0 inf"
+    assert dapg["n_per_seed"] == "0:40.0 1:44.0 2:inf"  # seed:N
     assert (dapg["n_eval_median"], float(dapg["final_success_mean"])) == ("45.0", pytest.approx(0.4))  # 41, 45, ∞
     assert float(dapg["hours_median"]) == pytest.approx(44 * 200 * 200 * 0.01 / 3600)
     npg = rows["door", "npg", "shaped"]
@@ -136,6 +137,7 @@ def test_table_one_has_the_known_medians_spreads_and_hours(report):
     md = (out / "table1.md").read_text()
     assert "| Method | hammer N | hammer Hours | door N | door Hours | pen N | pen Hours |" in md
     assert "| DAPG (sp) | – | – | 44 (40–∞) | 4.89 | 30 | 1.67 |" in md
+    assert "(the paper counts 2 s per trajectory on every task, pen's 100-step episodes too)" in md  # 30: its 3.33
     assert "| DAPG (sp, expert demos) | – | – | 12 | 1.33 | – | – |" in md
     assert "| NPG (sh) | – | – | 148 (146–150) | 16.44 | – | – |" in md
     assert "| NPG (sp) | ∞ (∞–∞) | ∞ | – | – | – | – |" in md
@@ -181,6 +183,23 @@ def test_behaviour_cloning_alone_has_no_n_and_both_tables_list_methods_in_one_or
     html = (tmp_path / "report" / "report.html").read_text()
     assert re.search(r"<tr><td>BC \(sh\)</td><td>door</td><td>0</td><td><span class=\"finished\">finished</span></td>"
                      r"<td>0 / 0</td><td>–</td>", html)  # its run's N too
+
+
+def test_each_seeds_n_stays_with_its_seed_beside_a_run_without_rl_iterations(tmp_path):
+    """A run of the same method that made no RL iteration (iterations=0: BC alone) has no N: the seeds after
+    it keep their own."""
+    from dexrl.report.table import table_rows, to_csv, to_markdown
+
+    cloned = write_run(tmp_path, "door", "dapg", "sparse", 0, n=None)
+    for name in ("config.json", "summary.json"):  # planned and made
+        written = json.loads((cloned / name).read_text())
+        (cloned / name).write_text(json.dumps({**written, "iterations": 0}))
+    write_run(tmp_path, "door", "dapg", "sparse", 1, n=40)
+    write_run(tmp_path, "door", "dapg", "sparse", 2, n=None)
+    (row,) = table_rows([read_run(run) for run in sorted(tmp_path.glob("*/seed*"))])
+    assert row.seeds == [0, 1, 2] and row.n_by_seed == [(1, 40.0), (2, math.inf)]
+    assert "| door | DAPG (sp) | 3 | 1: 40, 2: ∞ |" in to_markdown([row])
+    assert to_csv([row]).splitlines()[1].split(",")[10] == "1:40.0 2:inf"
 
 
 def test_a_run_read_from_hydras_config_for_want_of_its_own_says_so(tmp_path):
@@ -353,8 +372,8 @@ def test_runs_that_differ_in_a_setting_are_separate_methods_named_by_it(tmp_path
     report = write_report([tmp_path], tmp_path / "report")
     rows = {r["variant"]: r for r in csv.DictReader(open(tmp_path / "report" / "table1.csv"))}
     assert {v: (r["seeds"], r["n_per_seed"]) for v, r in rows.items()} == {
-        "algo.step_size=0.1": ("2", "74.0 66.0"), "algo.step_size=0.2": ("1", "41.0"),
-        "algo.step_size=0.05": ("1", "70.0")}
+        "algo.step_size=0.1": ("2", "0:74.0 1:66.0"), "algo.step_size=0.2": ("1", "0:41.0"),
+        "algo.step_size=0.05": ("1", "0:70.0")}
     md = (tmp_path / "report" / "table1.md").read_text()
     assert "| door | DAPG-released (sh, algo.step_size=0.2) | 1 | 0: 41 |" in md
     assert "| door | DAPG-released (sh, algo.step_size=0.1) | 2 | 0: 74, 1: 66 |" in md

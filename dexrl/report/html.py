@@ -9,7 +9,7 @@ from pathlib import Path
 from .._errors import first_line
 from .evaluations import Evaluation
 from .runs import Run, Skipped, run_counts
-from .table import Row, fmt, median, method_label, n_cell, run_n
+from .table import HOURS, Row, fmt, median, method_label, n_cell, run_n
 
 MAX_INLINE_VIDEO_BYTES = 20_000_000  # larger videos are linked, not inlined
 STYLE = """
@@ -115,8 +115,7 @@ def page(dirs: list[Path], rows: list[Row], runs: list[Run], evaluations: list[E
            f"{len(evaluations)} evaluations; from {escape(', '.join(map(str, dirs)))}; written {_when(time.time())}.</p>",
            "<h2>Table I: iterations N to 90 % success</h2>",
            "<p>N: the first iteration whose sampled trajectories succeed at least 90 % of the time, median over the "
-           "finished seeds (min–max); ∞: never. Robot hours: N × trajectories × horizon × 0.01 s / 3600 (the "
-           "paper counts 2 s per trajectory on every task, pen's 100-step episodes too). In progress: runs without "
+           f"finished seeds (min–max); ∞: never. Robot hours: {escape(HOURS)}. In progress: runs without "
            "their summary yet, interrupted ones included. Also as "
            + ", ".join(f'<a href="{escape(f)}">{escape(f)}</a>' for f in table_files) + ".</p>",
            _table_one(rows) if rows else "<p>No runs found.</p>"]

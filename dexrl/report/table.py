@@ -33,6 +33,10 @@ CSV_COLUMNS = ("task", "algo", "reward", "demos", "variant", "seeds", "in_progre
                "n_per_seed", "hours_median", "n_eval_median", "final_success_mean", "paper_n")
 
 
+HOURS = ("N × trajectories × horizon × 0.01 s / 3600 (the paper counts 2 s per trajectory on every task, "
+         "pen's 100-step episodes too)")
+
+
 def method_label(algo: str, reward: str, demos: str = "human", variant: str = "") -> str:
     """The paper's names: "DAPG (sp)", "NPG (sh)"; "DAPG (sp, expert demos)" for demos other than the paper's;
     "DAPG (sh, algo.step_size=0.2)" for a variant (runs.label_variants)."""
@@ -66,11 +70,16 @@ class Row:
     demos: str
     variant: str = ""
     seeds: list[int] = field(default_factory=list)  # finished runs
-    n: list[float] = field(default_factory=list)  # per seed, inf: never
+    n_by_seed: list[tuple[int, float]] = field(default_factory=list)  # (seed, N) of those with RL iterations
     n_eval: list[float] = field(default_factory=list)  # the same for the mean-policy evaluations
     hours: list[float] = field(default_factory=list)
     final_success: list[float] = field(default_factory=list)
     in_progress: int = 0
+
+    @property
+    def n(self) -> list[float]:
+        """N per seed (inf: never), of the finished runs that made RL iterations."""
+        return [n for _, n in self.n_by_seed]
 
     @property
     def method(self) -> str:
@@ -103,7 +112,7 @@ def table_rows(runs: list[Run]) -> list[Row]:
             row.final_success.append(float(s["final_success_rate"]))
         if math.isnan(run_n(s)):  # BC alone: no RL iteration, so no N (not ∞: it did not try)
             continue
-        row.n.append(run_n(s))
+        row.n_by_seed.append((run.seed, run_n(s)))
         if "iterations_to_90_eval" in s:  # null: never; absent (a summary not from dexrl): not known
             row.n_eval.append(_n(s["iterations_to_90_eval"]))
         row.hours.append(robot_hours(row.n[-1], s["trajectories_per_iter"], s["horizon"]))
@@ -144,7 +153,7 @@ def to_markdown(rows: list[Row]) -> str:
     lines = ["# Table I: iterations N to 90 % success and robot hours", "",
              "N: median over seeds (min–max) of the first iteration whose sampled trajectories succeed at least "
              "90 % of the time; ∞: never; –: no RL iteration (BC alone). "
-             "Hours: N × trajectories × horizon × 0.01 s / 3600. In progress: runs not finished, still running "
+             f"Hours: {HOURS}. In progress: runs not finished, still running "
              "or interrupted (resume=true continues those).", ""]
     header = ["Method"] + [f"{task} {col}" for task in tasks for col in ("N", "Hours")]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -157,7 +166,7 @@ def to_markdown(rows: list[Row]) -> str:
     lines += ["", "| Task | Method | Seeds | N per seed | N (mean policy) | Final success | In progress | Paper N |",
               "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        per_seed = ", ".join(f"{s}: {fmt(n)}" for s, n in zip(r.seeds, r.n)) or "–"
+        per_seed = ", ".join(f"{s}: {fmt(n)}" for s, n in r.n_by_seed) or "–"
         success = fmt(statistics.fmean(r.final_success), 2) if r.final_success else "–"
         lines.append(f"| {r.task} | {r.method} | {len(r.seeds)} | {per_seed} | {fmt(median(r.n_eval))} "
                      f"| {success} | {r.in_progress} | {fmt(r.paper_n)} |")
@@ -165,7 +174,7 @@ def to_markdown(rows: list[Row]) -> str:
 
 
 def to_csv(rows: list[Row]) -> str:
-    """One line per row; inf where N is ∞, empty where there is no finished run."""
+    """One line per row; inf where N is ∞, empty where there is no finished run; n_per_seed as seed:N."""
     def num(x: float) -> str:
         if math.isnan(x):
             return ""
@@ -177,6 +186,6 @@ def to_csv(rows: list[Row]) -> str:
     for r in rows:
         writer.writerow([r.task, r.algo, r.reward, r.demos, r.variant, len(r.seeds), r.in_progress,
                          num(median(r.n)), num(min(r.n, default=math.nan)), num(max(r.n, default=math.nan)),
-                         " ".join(num(n) for n in r.n), num(median(r.hours)), num(median(r.n_eval)),
+                         " ".join(f"{s}:{num(n)}" for s, n in r.n_by_seed), num(median(r.hours)), num(median(r.n_eval)),
                          num(statistics.fmean(r.final_success)) if r.final_success else "", num(r.paper_n)])
     return buffer.getvalue()
