@@ -132,6 +132,22 @@ def test_joblib_sweep_keeps_the_others_results_when_a_job_fails_and_a_rerun_skip
     assert (done[0] / "error.txt").read_text() == "an earlier failure of this run\n"  # the run's own, kept
 
 
+def test_a_failed_job_resumed_on_its_own_clears_its_mark_or_marks_its_own_failure(tmp_path):
+    """A sweep job's error.txt marks its folder failed (the report skips it); the run resumed there outside a
+    sweep is no longer that failure: while it runs and once it ends; if it fails too, the mark is its error."""
+    run, fresh = tmp_path / "run", tmp_path / "fresh"
+    run.mkdir()
+    (run / "error.txt").write_text("an earlier failure\n")
+    failed = train_cli(*TINY, "iterations=-1", f"hydra.run.dir={run}")
+    assert failed.returncode == 2 and "dexrl: error: iterations must be >= 0" in failed.stderr
+    assert (run / "error.txt").read_text().startswith("iterations must be >= 0, got -1\n")
+    assert train_cli(*TINY, "iterations=-1", f"hydra.run.dir={fresh}").returncode == 2
+    assert not (fresh / "error.txt").exists()  # a single run's error is its terminal's, unless its folder was marked
+    done = train_cli(*TINY, f"hydra.run.dir={run}")
+    assert done.returncode == 0, done.stderr
+    assert (run / "summary.json").is_file() and not (run / "error.txt").exists()
+
+
 def test_a_single_run_does_not_resume_by_default():
     assert composed().resume is False
 

@@ -31,13 +31,13 @@ def sweeping() -> bool:
     return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
 
 
-def _sweep_failure_file() -> Optional[Path]:
-    """Where this job records its error if it is one job of a sweep (-m), else None."""
-    if not sweeping():
+def _failure_file() -> Optional[Path]:
+    """The error.txt of this Hydra job's folder, where a sweep job records its error; None outside Hydra."""
+    if "hydra" not in sys.modules:
         return None
     from hydra.core.hydra_config import HydraConfig
 
-    return Path(HydraConfig.get().runtime.output_dir) / FAILURE_FILE
+    return Path(HydraConfig.get().runtime.output_dir) / FAILURE_FILE if HydraConfig.initialized() else None
 
 
 def friendly_errors(prog: str):
@@ -48,17 +48,20 @@ def friendly_errors(prog: str):
     In a sweep, a job's error is written to error.txt in its run folder and
     raised instead, so that Hydra marks that job failed and runs the others;
     a RunRefused leaves the folder's error.txt as it was (none, or the earlier
-    failure of the run in it), since that run is another's.
+    failure of the run in it), since that run is another's. A run started
+    outside a sweep in a folder so marked (a failed job resumed on its own)
+    clears the mark, and marks it again with its own error if it fails too.
     """
 
     def wrap(fn):
         @functools.wraps(fn)
         def run(*args, **kwargs):
-            failure = _sweep_failure_file()
+            failure = _failure_file()
             earlier = None  # an earlier attempt's error: gone once this one runs
             if failure is not None and failure.is_file():
                 earlier = failure.read_text(errors="replace")
                 failure.unlink()
+            recorded = failure is not None and (sweeping() or earlier is not None)
             try:
                 return fn(*args, **kwargs)
             except KeyboardInterrupt:
@@ -71,12 +74,13 @@ def friendly_errors(prog: str):
                 message = message or type(e).__name__
                 if isinstance(e, MissingMandatoryValue) and e.full_key:  # a key the config leaves to the user
                     message = f"{e.full_key} is required: give it on the command line ({e.full_key}=...)"
-                if failure is not None:
+                if recorded:
                     if not isinstance(e, RunRefused):
                         failure.parent.mkdir(parents=True, exist_ok=True)
                         failure.write_text(f"{message}\n\n{traceback.format_exc()}")
                     elif earlier is not None:  # the folder's own run failed before: it still has
                         failure.write_text(earlier)
+                if sweeping():
                     print(f"{prog}: error in {failure.parent}: {message}", file=sys.stderr)
                     raise
                 if not isinstance(e, USER_ERRORS) or os.environ.get("DEXRL_DEBUG"):
