@@ -4,8 +4,11 @@ Nothing outside the allowlist is imported or called; any other global raises
 :class:`ForbiddenGlobalError`. Nor can a pickle alter what it may use: its BUILD
 instructions (state set on an object) reach only instances of the allowed classes
 (numpy arrays, the loaders' stand-ins), and a dtype only as a plain one (no fields
-or subarrays, whose offsets a crafted file could point anywhere in memory). Used
-by the hand_dapg demo and mjrl policy loaders.
+or subarrays, whose offsets a crafted file could point anywhere in memory, and the
+flags numpy gives it, which say whether its items are pointers). Nor can it make
+an array hold pointers from its bytes: no object arrays, and no array built by
+calling ndarray on a buffer (numpy pickles arrays through _reconstruct). Used by
+the hand_dapg demo and mjrl policy loaders.
 """
 
 from __future__ import annotations
@@ -96,10 +99,37 @@ class RestrictedUnpickler(pickle._Unpickler):
         elif isinstance(target, type) or not isinstance(target, self._classes):
             raise ForbiddenGlobalError(f"{self._source}: refusing to set the state of {type(target).__name__} "
                                        f"{target!r:.60}: only instances of the allowed classes take state")
+        elif isinstance(target, np.ndarray) and any(isinstance(s, np.dtype) and s.hasobject
+                                                    for s in (state if isinstance(state, tuple) else ())):
+            raise ForbiddenGlobalError(f"{self._source}: refusing an array of Python objects (its items are "
+                                       "pointers); these files hold numbers")
         super().load_build()
+        if isinstance(target, np.dtype) and target.flags != np.dtype(target.str).flags:
+            raise ForbiddenGlobalError(f"{self._source}: refusing a dtype whose flags are not numpy's for "
+                                       f"{target.str} (they say whether its items are pointers)")
+
+    def _refuse_array_constructor(self, cls: Any) -> None:
+        if isinstance(cls, type) and issubclass(cls, np.ndarray):
+            raise ForbiddenGlobalError(f"{self._source}: refusing to call numpy.ndarray (it would take an array's "
+                                       "items from the file's bytes); numpy pickles arrays through _reconstruct")
+
+    def load_reduce(self) -> None:
+        self._refuse_array_constructor(self.stack[-2])  # REDUCE calls the object below its argument tuple
+        super().load_reduce()
+
+    def load_newobj(self) -> None:
+        self._refuse_array_constructor(self.stack[-2])  # cls.__new__(cls, *args)
+        super().load_newobj()
+
+    def load_newobj_ex(self) -> None:
+        self._refuse_array_constructor(self.stack[-3])  # cls.__new__(cls, *args, **kwargs)
+        super().load_newobj_ex()
 
     dispatch = dict(pickle._Unpickler.dispatch)
     dispatch[pickle.BUILD[0]] = load_build
+    dispatch[pickle.REDUCE[0]] = load_reduce
+    dispatch[pickle.NEWOBJ[0]] = load_newobj
+    dispatch[pickle.NEWOBJ_EX[0]] = load_newobj_ex
 
 
 def _describe(allowed: Mapping[tuple[str, str], Any]) -> str:

@@ -110,6 +110,41 @@ def test_a_dtype_with_fields_is_refused(tmp_path):
         load_hand_dapg_demos(bad)
 
 
+class _Reduced:
+    """Pickles as func(*args), with BUILD state if given: how a crafted file calls what it may use."""
+
+    def __init__(self, func, args, state=None):
+        self.reduced = (func, args) if state is None else (func, args, state)
+
+    def __reduce__(self):
+        return self.reduced
+
+
+def _pointer_arrays(target) -> dict:
+    """Arrays whose one item would be read from the file's bytes as a pointer (here to target, so that a
+    loader that let them through would hold target rather than crash): numpy's own globals alone."""
+    from numpy._core.multiarray import _reconstruct
+
+    address = id(target).to_bytes(8, "little")
+    no_pointer_flags = _Reduced(np.dtype, ("O8", False, True), (3, "|", None, None, None, -1, -1, 0))
+    return {"ndarray called on bytes": _Reduced(np.ndarray, ((1,), "O", address)),
+            "an object dtype's pickle flags cleared": _Reduced(_reconstruct, (np.ndarray, (0,), b"b"),
+                                                               (1, (1,), no_pointer_flags, False, address)),
+            "object array": _Reduced(_reconstruct, (np.ndarray, (0,), b"b"),
+                                     (1, (1,), np.dtype(object), False, [target]))}
+
+
+@pytest.mark.parametrize("loader", [load_hand_dapg_demos, load_mjrl_policy])
+@pytest.mark.parametrize("how", list(_pointer_arrays(None)))
+def test_an_array_cannot_take_pointers_from_the_file(tmp_path, loader, how):
+    target = ["what the pointer would reach"]
+    bad = tmp_path / "pointer.pickle"
+    bad.write_bytes(pickle.dumps([{"observations": _pointer_arrays(target)[how]}], protocol=3))
+    with pytest.raises(ValueError, match=r"pointer\.pickle.*refusing (to call numpy\.ndarray|a dtype whose flags|"
+                                         r"an array of Python objects)"):
+        loader(bad)
+
+
 def _demo(obs=(3, 2), act=(3, 1), rew=(3,), init=None) -> dict:
     return {"observations": np.zeros(obs), "actions": np.zeros(act), "rewards": np.zeros(rew),
             "init_state_dict": {"qpos": np.zeros(5)} if init is None else init}
