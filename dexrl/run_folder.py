@@ -21,8 +21,23 @@ class RunRefused(ValueError):
     """The run folder holds another run (or one in use): none of its files was touched by dexrl.
 
     In a sweep no error.txt is written for it, which would mark that other run failed
-    (Hydra itself rewrites the folder's .hydra/ and adds to its train.log before dexrl starts).
+    (Hydra itself rewrites the folder's .hydra/ and adds to its train.log before dexrl starts);
+    nor for any error before the job's run claims a folder that holds a run.
     """
+
+
+_claimed: set[Path] = set()  # the run folders this process has claimed to train in
+
+
+def note_claimed(run_dir: Path) -> None:
+    """A run trains in run_dir from now on: an earlier attempt's error.txt no longer says what it holds."""
+    _claimed.add(Path(run_dir).resolve())
+    (Path(run_dir) / FAILURE_FILE).unlink(missing_ok=True)
+
+
+def claimed_here(run_dir: Path) -> bool:
+    """Whether a run of this process has claimed run_dir (its errors since are that run's)."""
+    return Path(run_dir).resolve() in _claimed
 
 
 def checkpoint_name(iteration: int) -> str:

@@ -132,20 +132,22 @@ def test_joblib_sweep_keeps_the_others_results_when_a_job_fails_and_a_rerun_skip
     assert (done[0] / "error.txt").read_text() == "an earlier failure of this run\n"  # the run's own, kept
 
 
-def test_a_failed_job_resumed_on_its_own_clears_its_mark_or_marks_its_own_failure(tmp_path):
-    """A sweep job's error.txt marks its folder failed (the report skips it); the run resumed there outside a
-    sweep is no longer that failure: while it runs and once it ends; if it fails too, the mark is its error."""
-    run, fresh = tmp_path / "run", tmp_path / "fresh"
-    run.mkdir()
-    (run / "error.txt").write_text("an earlier failure\n")
-    failed = train_cli(*TINY, "iterations=-1", f"hydra.run.dir={run}")
-    assert failed.returncode == 2 and "dexrl: error: iterations must be >= 0" in failed.stderr
-    assert (run / "error.txt").read_text().startswith("iterations must be >= 0, got -1\n")
-    assert train_cli(*TINY, "iterations=-1", f"hydra.run.dir={fresh}").returncode == 2
-    assert not (fresh / "error.txt").exists()  # a single run's error is its terminal's, unless its folder was marked
-    done = train_cli(*TINY, f"hydra.run.dir={run}")
-    assert done.returncode == 0, done.stderr
-    assert (run / "summary.json").is_file() and not (run / "error.txt").exists()
+def test_error_txt_marks_a_failed_job_and_no_other_run(tmp_path):
+    """A sweep job's error.txt marks its folder failed (the report skips it). A job refused before its run
+    claims a folder that holds a run (a typo in a sweep run again) leaves that run unmarked; a run that claims
+    the folder, in a sweep or alone, clears the mark of an earlier failure there."""
+    done = tmp_path / "door-npg-shaped" / "seed0"
+    assert sweep(*TINY, sweep_dir=tmp_path).returncode == 0 and (done / "summary.json").is_file()
+    typo = sweep(*TINY, "seed=0,1", "iterations=-1", sweep_dir=tmp_path)
+    assert typo.returncode != 0 and "iterations must be >= 0, got -1" in typo.stderr
+    assert not (done / "error.txt").exists()  # the finished run is not this error's
+    assert (tmp_path / "door-npg-shaped" / "seed1" / "error.txt").read_text().startswith("iterations must be >= 0")
+    (done / "error.txt").write_text("an earlier failure\n")
+    alone = train_cli(*TINY, "iterations=-1", f"hydra.run.dir={done}")
+    assert alone.returncode == 2 and (done / "error.txt").read_text() == "an earlier failure\n"
+    resumed = train_cli(*TINY, "iterations=2", "resume=true", f"hydra.run.dir={done}")
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads((done / "summary.json").read_text())["iterations"] == 2 and not (done / "error.txt").exists()
 
 
 def test_a_single_run_does_not_resume_by_default():

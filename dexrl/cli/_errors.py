@@ -11,7 +11,7 @@ from typing import Optional
 from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 
 from .._errors import first_line
-from ..run_folder import FAILURE_FILE, RunRefused
+from ..run_folder import CONFIG_FILE, FAILURE_FILE, RunRefused, claimed_here
 
 # errors a user can fix: bad input files, sizes, values, folders that cannot be written (OSError: missing,
 # not permitted, a name too long, a full disk); anything else is a bug, and its traceback is shown
@@ -31,13 +31,13 @@ def sweeping() -> bool:
     return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
 
 
-def _failure_file() -> Optional[Path]:
-    """The error.txt of this Hydra job's folder, where a sweep job records its error; None outside Hydra."""
-    if "hydra" not in sys.modules:
+def _sweep_failure_file() -> Optional[Path]:
+    """Where this job records its error if it is one job of a sweep (-m), else None."""
+    if not sweeping():
         return None
     from hydra.core.hydra_config import HydraConfig
 
-    return Path(HydraConfig.get().runtime.output_dir) / FAILURE_FILE if HydraConfig.initialized() else None
+    return Path(HydraConfig.get().runtime.output_dir) / FAILURE_FILE
 
 
 def friendly_errors(prog: str):
@@ -47,21 +47,17 @@ def friendly_errors(prog: str):
 
     In a sweep, a job's error is written to error.txt in its run folder and
     raised instead, so that Hydra marks that job failed and runs the others;
-    a RunRefused leaves the folder's error.txt as it was (none, or the earlier
-    failure of the run in it), since that run is another's. A run started
-    outside a sweep in a folder so marked (a failed job resumed on its own)
-    clears the mark, and marks it again with its own error if it fails too.
+    a RunRefused, or any error before the job's run claims a folder that holds
+    a run, leaves the folder as it was (no error.txt, or the earlier failure
+    of the run in it), since that run is not this error's. (A run that claims
+    a folder, in a sweep or not, clears its error.txt: run_folder.note_claimed.)
     """
 
     def wrap(fn):
         @functools.wraps(fn)
         def run(*args, **kwargs):
-            failure = _failure_file()
-            earlier = None  # an earlier attempt's error: gone once this one runs
-            if failure is not None and failure.is_file():
-                earlier = failure.read_text(errors="replace")
-                failure.unlink()
-            recorded = failure is not None and (sweeping() or earlier is not None)
+            failure = _sweep_failure_file()
+            held = failure is not None and (failure.parent / CONFIG_FILE).is_file()  # a run there before this job
             try:
                 return fn(*args, **kwargs)
             except KeyboardInterrupt:
@@ -74,13 +70,10 @@ def friendly_errors(prog: str):
                 message = message or type(e).__name__
                 if isinstance(e, MissingMandatoryValue) and e.full_key:  # a key the config leaves to the user
                     message = f"{e.full_key} is required: give it on the command line ({e.full_key}=...)"
-                if recorded:
-                    if not isinstance(e, RunRefused):
+                if failure is not None:
+                    if not isinstance(e, RunRefused) and (not held or claimed_here(failure.parent)):
                         failure.parent.mkdir(parents=True, exist_ok=True)
                         failure.write_text(f"{message}\n\n{traceback.format_exc()}")
-                    elif earlier is not None:  # the folder's own run failed before: it still has
-                        failure.write_text(earlier)
-                if sweeping():
                     print(f"{prog}: error in {failure.parent}: {message}", file=sys.stderr)
                     raise
                 if not isinstance(e, USER_ERRORS) or os.environ.get("DEXRL_DEBUG"):

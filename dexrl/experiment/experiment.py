@@ -42,7 +42,7 @@ from ..envs import REWARDS, TASKS, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, one_of, refuse_bad_values, saved_demos_name,
                       seed_check, thread_checks)
 from ..evaluation import eval_num_envs, evaluate
-from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, SUMMARY_FILE, RunRefused,
+from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, SUMMARY_FILE, RunRefused, note_claimed,
                           checkpoint_iteration, latest_checkpoint)
 from .._atomic import write_atomically, write_text_atomically
 from .checkpoint import load_checkpoint, save_checkpoint, unusable_checkpoint_fix
@@ -131,6 +131,7 @@ def claim_run_folder(run_dir: Path) -> IO:
     for _ in range(LOCK_ATTEMPTS):  # dexrl-report probes the lock for an instant: retry past that
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            note_claimed(run_dir)
             return lock
         except BlockingIOError:
             time.sleep(0.1)
