@@ -13,11 +13,15 @@ __all__ = ["check_writable_folder", "write_atomically", "write_text_atomically"]
 
 def write_atomically(path: Path, write: Callable[[IO], None], mode: str = "wb") -> Path:
     """write(file) into a temporary file beside path, on disk, then renamed to path: a crash at any
-    point leaves either the old file or the new one whole, never a part of either."""
+    point leaves either the old file or the new one whole, never a part of either. The temporary
+    file's name is its own, so that with two writers of path (two dexrl-eval runs started in the same
+    second share a folder) it is one's whole file, the later rename's."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.", suffix=".tmp")
+    tmp = Path(name)
     try:
-        with open(tmp, mode, **({} if "b" in mode else {"newline": ""})) as f:
+        with open(fd, mode, **({} if "b" in mode else {"newline": ""})) as f:
+            os.chmod(f.fileno(), 0o666 & ~_umask())  # as open() would make it (mkstemp's is 0600)
             write(f)
             f.flush()
             os.fsync(f.fileno())  # on disk before the rename makes it the file: a power cut leaves the older one
@@ -25,6 +29,12 @@ def write_atomically(path: Path, write: Callable[[IO], None], mode: str = "wb") 
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def write_text_atomically(path: Path, text: str) -> Path:

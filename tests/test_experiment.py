@@ -461,6 +461,23 @@ def test_a_write_cut_short_leaves_the_old_file_whole(tmp_path):
     assert path.read_text() == '{"iterations": 1}' and [p.name for p in tmp_path.iterdir()] == ["summary.json"]
 
 
+def test_two_writers_of_one_file_each_leave_it_whole(tmp_path):
+    """A second writer of the same path while the first is mid-write (two dexrl-eval runs started in the same
+    second share a folder): the file ends as the later rename's, whole, with the permissions open() gives."""
+    path = tmp_path / "episodes.json"
+
+    def slow(f):
+        f.write('{"writer": "A", ')
+        write_text_atomically(path, '{"writer": "B", "episodes": 100, "success_rate": 0.93}\n')
+        f.write('"n": 5}\n')
+
+    write_atomically(path, slow, mode="w")
+    assert path.read_text() == '{"writer": "A", "n": 5}\n' and [p.name for p in tmp_path.iterdir()] == [path.name]
+    plain = tmp_path / "plain"
+    plain.write_text("")
+    assert path.stat().st_mode == plain.stat().st_mode
+
+
 @needs_shared
 def test_a_run_whose_demo_file_was_made_again_is_refused_on_resume_and_goes_on_with_its_own_anywhere(tmp_path):
     from dexrl.demos import load_demos, save_demos
