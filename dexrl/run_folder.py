@@ -60,9 +60,17 @@ def checkpoint_iteration(path: Path) -> int:
     return int(Path(path).stem.removeprefix("iter_"))
 
 
-def scalar_line(line: str) -> Optional[tuple[int, float]]:
-    """(step, value) of a metric file's line as torchrl's CSVLogger writes it ("step,value"), or None
-    for a blank or malformed one (cut off by a run still writing, or damaged by a crash)."""
+def scalar_lines(text: str) -> list[tuple[str, Optional[tuple[int, float]]]]:
+    """Each non-blank line of a metric file as torchrl's CSVLogger writes it ("step,value\\n") with its
+    (step, value), or None where it is malformed, damaged by a crash or cut off: a last line without its
+    newline is cut off however it reads ("37,0.9" may have been "37,0.95")."""
+    lines = text.splitlines()
+    ends = text.endswith(("\n", "\r"))
+    return [(line, None if k == len(lines) - 1 and not ends else _scalar_line(line))
+            for k, line in enumerate(lines) if line.strip()]
+
+
+def _scalar_line(line: str) -> Optional[tuple[int, float]]:
     try:
         step, value = line.split(",")
         step_f, value_f = float(step), float(value)

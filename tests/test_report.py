@@ -238,6 +238,18 @@ def test_curves_with_nan_values_leave_gaps_without_numpy_warnings(tmp_path):
     assert np.isnan(curve.mean[0]) and curve.mean[1] == pytest.approx(0.6) and curve.high[1] == 0.7
 
 
+def test_a_metric_line_without_its_newline_is_cut_off_however_it_reads(tmp_path):
+    """A run writing "37,0.95\\n" can be read as "37,0.9" (or a crash leave that): a last line without its
+    newline is not a value, whether it parses or not; blank lines are no lines."""
+    from dexrl.report.scalars import read_scalars
+
+    path = tmp_path / "success_rate.csv"
+    for text, expected in (("1,0.5\n\n2,0.9", ({1: 0.5}, 1)), ("1,0.5\n2,0.9\n", ({1: 0.5, 2: 0.9}, 0)),
+                           ("1,0.5\nx,1\n2,", ({1: 0.5}, 2)), ("", ({}, 0))):
+        path.write_text(text)
+        assert read_scalars(path) == expected, text
+
+
 def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
     result, out = report
     reasons = {s.path.parts[-2]: s.reason for s in result.skipped}

@@ -17,7 +17,7 @@ from typing import Optional
 
 from torchrl.record.loggers.csv import CSVLogger
 
-from ..run_folder import scalar_line
+from ..run_folder import scalar_lines
 from .._atomic import write_atomically
 
 
@@ -73,12 +73,11 @@ class RunLog:
         """Drop CSV rows logged after `step` (work lost with a crash, redone on resume), and lines a crash
         damaged (a warning names the file)."""
         for path in self.scalars_dir.rglob("*.csv"):
-            lines = [line for line in path.read_text(errors="replace").splitlines() if line.strip()]
-            parsed = [scalar_line(line) for line in lines]
-            damaged = sum(p is None for p in parsed)
+            lines = scalar_lines(path.read_text(errors="replace"))
+            damaged = sum(p is None for _, p in lines)
             if damaged:
                 warnings.warn(f"{path}: dropped {damaged} damaged line(s) on resume", stacklevel=2)
-            kept = "".join(f"{line}\n" for line, p in zip(lines, parsed) if p is not None and p[0] <= step)
+            kept = "".join(f"{line}\n" for line, p in lines if p is not None and p[0] <= step)
             # atomically, so a crash here loses no checkpointed row
             write_atomically(path, lambda f: f.write(kept), mode="w")
 
