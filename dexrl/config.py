@@ -183,7 +183,8 @@ class PolicyGradientConfig:
     gamma: float = 0.995
     gae_lambda: float = 0.97
     whiten_advantages: bool = True  # (A - mean) / (std + 1e-6), as mjrl; false: the raw GAE advantages in eq. 6
-    flat_advantages: str = "zero"  # every sampled reward equal: zero (no RL term) or whiten (kept, as whiten_advantages has them: mjrl)
+    # every sampled reward equal: zero (no RL term), or whiten: kept, as whiten_advantages has them (mjrl)
+    flat_advantages: str = "zero"
     # demo term of eq. 6 (lam0 = 0: NPG)
     lam0: float = 0.1
     lam1: float = 0.95

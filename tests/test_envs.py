@@ -505,8 +505,9 @@ def test_a_recorded_state_gets_the_object_scales_as_a_reset_does():
     # x and y as recorded; the recorded height raised with the radius 0.035 * size, so a ball on the table
     # rests on it, and one above it is as high above it
     np.testing.assert_allclose(env._fields["body_pos"][:, b, :2], obj_pos[:, :2])
-    np.testing.assert_allclose(env._fields["body_pos"][:, b, 2], obj_pos[:, 2] + (size - 1) * env.task.object_rest_height)
-    heavier = make_env("relocate", num_envs=3, seed=0, mass_scale=2.0, threads=1)  # the size as recorded: the height too
+    raised = obj_pos[:, 2] + (size - 1) * env.task.object_rest_height
+    np.testing.assert_allclose(env._fields["body_pos"][:, b, 2], raised)
+    heavier = make_env("relocate", num_envs=3, seed=0, mass_scale=2.0, threads=1)  # nominal size: the height as recorded
     heavier.reset_to_state(model.qpos0, np.zeros(model.nv), obj_pos=obj_pos, target_pos=np.array([0.0, -0.2, 0.25]))
     np.testing.assert_array_equal(heavier._fields["body_pos"][:, b], obj_pos)
 
