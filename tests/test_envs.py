@@ -496,20 +496,16 @@ def test_a_recorded_state_gets_the_object_scales_as_a_reset_does():
     """Replays (dexrl-demos replay, DDPGfD's demo transitions) run in the env's varied world, not the nominal one."""
     env = make_env("relocate", num_envs=3, seed=0, mass_scale=2.0, size_scale=[0.8, 1.2], threads=1)
     model, b = env.batch.model, env.task.obj
-    obj_pos = np.array([[0.1, 0.2, 0.035], [-0.1, 0.25, 0.06], [0.0, 0.15, 0.035]])  # the second above the table
+    obj_pos = np.array([[0.1, 0.2, 0.035], [-0.1, 0.25, 0.035], [0.0, 0.15, 0.035]])
     env.reset_to_state(model.qpos0, np.zeros(model.nv), obj_pos=obj_pos, target_pos=np.array([0.0, -0.2, 0.25]))
     np.testing.assert_allclose(env._fields["body_mass"][:, b], 2 * model.body_mass[b])
     size = env.size_scales
     assert size.min() >= 0.8 and size.max() <= 1.2 and size.std() > 0
     np.testing.assert_allclose(env._fields["geom_size"][:, env.scaling.geoms[0], 0], 0.035 * size)
-    # x and y as recorded; the recorded height raised with the radius 0.035 * size, so a ball on the table
-    # rests on it, and one above it is as high above it
+    # x and y as recorded; the height of a ball of radius 0.035 * size resting on the table
     np.testing.assert_allclose(env._fields["body_pos"][:, b, :2], obj_pos[:, :2])
-    raised = obj_pos[:, 2] + (size - 1) * env.task.object_rest_height
-    np.testing.assert_allclose(env._fields["body_pos"][:, b, 2], raised)
-    heavier = make_env("relocate", num_envs=3, seed=0, mass_scale=2.0, threads=1)  # nominal size: the height as recorded
-    heavier.reset_to_state(model.qpos0, np.zeros(model.nv), obj_pos=obj_pos, target_pos=np.array([0.0, -0.2, 0.25]))
-    np.testing.assert_array_equal(heavier._fields["body_pos"][:, b], obj_pos)
+    np.testing.assert_allclose(env._fields["body_pos"][:, b, 2],
+                               model.body_pos[b, 2] + (size - 1) * env.task.object_rest_height)
 
 
 def test_door_size_is_refused_but_its_mass_scales():

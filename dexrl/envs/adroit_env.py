@@ -168,10 +168,10 @@ class AdroitEnv(EnvBase):
             self.step_count[ids] = 0
         return self._output(np.zeros(self.num_envs, bool), np.zeros(self.num_envs, bool), stepped=False)
 
-    def _scale_objects(self, ids: np.ndarray, u: np.ndarray, heights: Optional[np.ndarray] = None) -> None:
+    def _scale_objects(self, ids: np.ndarray, u: np.ndarray) -> None:
         """Draw the object's mass and size scales of simulations ids from u (len(ids), 2) in [0, 1)."""
         if self.scaling.active:
-            self.mass_scales[ids], self.size_scales[ids] = self.scaling.apply(self._fields, ids, u, heights)
+            self.mass_scales[ids], self.size_scales[ids] = self.scaling.apply(self._fields, ids, u)
             self.batch.set_const(ids)
 
     def reset_to_state(self, qpos: np.ndarray, qvel: np.ndarray, **fields: np.ndarray) -> TensorDictBase:
@@ -186,8 +186,7 @@ class AdroitEnv(EnvBase):
         missing key, a wrong shape, a non-finite value or a state that MuJoCo's
         forward pass flags as diverging (huge qpos or qvel) is refused; a state that
         goes unstable only when stepped is flagged by the step, as any other. The
-        object's scales are drawn as at a reset, a recorded object position raised or
-        lowered with the size as a reset's is (a ball on the table stays on it).
+        object's scales are drawn as at a reset.
         """
         n, model, task = self.num_envs, self.batch.model, self.task
         unknown = set(fields) - set(task.state_fields) - set(task.derived_state_keys)
@@ -210,9 +209,7 @@ class AdroitEnv(EnvBase):
         for (field, index), value in values.items():
             self._fields[field][:, index] = value
         if self.scaling.active:  # drawn only then, so that the generators' streams do not move otherwise
-            recorded = values.get(("body_pos", self.scaling.body))  # the object's own position (relocate's ball)
-            self._scale_objects(np.arange(n), np.stack([r.random(ObjectScaling.draws) for r in self._rngs]),
-                                None if recorded is None else recorded[:, 2])
+            self._scale_objects(np.arange(n), np.stack([r.random(ObjectScaling.draws) for r in self._rngs]))
         warnings = self._divergence_warnings()
         self.batch.forward()
         diverged = np.flatnonzero(self._divergence_warnings() > warnings)

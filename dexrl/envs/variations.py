@@ -10,7 +10,7 @@ placement scales about the surface: a ball resting on the table still rests on i
 """
 
 from numbers import Real
-from typing import Optional, Sequence, Union
+from typing import Sequence, Union
 
 import numpy as np
 
@@ -59,10 +59,8 @@ class ObjectScaling:
     def active(self) -> bool:
         return self.mass_range != (1.0, 1.0) or self.size_range != (1.0, 1.0)
 
-    def apply(self, fields: dict[str, np.ndarray], ids: np.ndarray, u: np.ndarray,
-              heights: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray]:
-        """Write the scales drawn from u (len(ids), 2) for simulations ids; return them. heights: the
-        object's origin heights at the nominal size (a recorded state's; default the model's)."""
+    def apply(self, fields: dict[str, np.ndarray], ids: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Write the scales drawn from u (len(ids), 2) for simulations ids; return them."""
         (m_lo, m_hi), (s_lo, s_hi) = self.mass_range, self.size_range
         mass = m_lo + (m_hi - m_lo) * u[:, 0]
         size = s_lo + (s_hi - s_lo) * u[:, 1]
@@ -71,8 +69,7 @@ class ObjectScaling:
         fields["body_inertia"][ids, b] = self.base["body_inertia"][b] * (mass * size**2)[:, None]
         fields["body_ipos"][ids, b] = self.base["body_ipos"][b] * size[:, None]
         if self.rest_height:  # after the task's randomisation of its x and y: only the height changes here
-            nominal = self.base["body_pos"][b, 2] if heights is None else heights
-            fields["body_pos"][ids, b, 2] = nominal + (size - 1.0) * self.rest_height
+            fields["body_pos"][ids, b, 2] = self.base["body_pos"][b, 2] + (size - 1.0) * self.rest_height
         for name, index in (("geom_size", g), ("geom_pos", g), ("geom_rbound", g), ("geom_aabb", g),
                             ("site_pos", s), ("site_size", s)):
             base = self.base[name][index]
