@@ -186,7 +186,10 @@ class AdroitEnv(EnvBase):
         missing key, a wrong shape, a non-finite value or a state that MuJoCo's
         forward pass flags as diverging (huge qpos or qvel) is refused; a state that
         goes unstable only when stepped is flagged by the step, as any other. The
-        object's scales are drawn as at a reset.
+        object's scales are drawn as at a reset, and with scaling on, its height is
+        the one a reset gives it at that size, not the recorded one (relocate's ball
+        on the table: a state recorded at another size, or at a scaled size, would
+        put it in the table or above it).
         """
         n, model, task = self.num_envs, self.batch.model, self.task
         unknown = set(fields) - set(task.state_fields) - set(task.derived_state_keys)
