@@ -26,7 +26,7 @@ class RunRefused(ValueError):
     """
 
 
-_claimed: set[Path] = set()  # the run folders this process has claimed to train in
+_claimed: set[Path] = set()  # the run folders this process has claimed to train in, since forget_claims()
 
 
 def note_claimed(run_dir: Path) -> None:
@@ -36,8 +36,14 @@ def note_claimed(run_dir: Path) -> None:
 
 
 def claimed_here(run_dir: Path) -> bool:
-    """Whether a run of this process has claimed run_dir (its errors since are that run's)."""
+    """Whether a run of this process has claimed run_dir since forget_claims() (its errors since are that run's)."""
     return Path(run_dir).resolve() in _claimed
+
+
+def forget_claims() -> None:
+    """At a job's start: the jobs of a sweep that one process runs in turn may share a folder, and a claim
+    by an earlier one does not make this one's errors the run's."""
+    _claimed.clear()
 
 
 def checkpoint_name(iteration: int) -> str:

@@ -137,7 +137,9 @@ def test_error_txt_marks_a_failed_job_and_no_other_run(tmp_path):
     claims a folder that holds a run (a typo in a sweep run again) leaves that run unmarked; a run that claims
     the folder, in a sweep or alone, clears the mark of an earlier failure there."""
     done = tmp_path / "door-npg-shaped" / "seed0"
-    assert sweep(*TINY, sweep_dir=tmp_path).returncode == 0 and (done / "summary.json").is_file()
+    shared = sweep(*TINY, "algo.step_size=0.05,-1", sweep_dir=tmp_path)  # one folder, one process: the second job
+    assert shared.returncode != 0 and "algo.step_size must be > 0" in shared.stderr  # is refused after the first
+    assert (done / "summary.json").is_file() and not (done / "error.txt").exists()  # trained there: not its error
     typo = sweep(*TINY, "seed=0,1", "iterations=-1", sweep_dir=tmp_path)
     assert typo.returncode != 0 and "iterations must be >= 0, got -1" in typo.stderr
     assert not (done / "error.txt").exists()  # the finished run is not this error's

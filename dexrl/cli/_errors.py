@@ -11,7 +11,7 @@ from typing import Optional
 from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 
 from .._errors import first_line
-from ..run_folder import CONFIG_FILE, FAILURE_FILE, RunRefused, claimed_here
+from ..run_folder import CONFIG_FILE, FAILURE_FILE, RunRefused, claimed_here, forget_claims
 
 # errors a user can fix: bad input files, sizes, values, folders that cannot be written (OSError: missing,
 # not permitted, a name too long, a full disk); anything else is a bug, and its traceback is shown
@@ -58,6 +58,7 @@ def friendly_errors(prog: str):
         def run(*args, **kwargs):
             failure = _sweep_failure_file()
             held = failure is not None and (failure.parent / CONFIG_FILE).is_file()  # a run there before this job
+            forget_claims()
             try:
                 return fn(*args, **kwargs)
             except KeyboardInterrupt:
