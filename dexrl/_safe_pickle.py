@@ -3,12 +3,13 @@
 Nothing outside the allowlist is imported or called; any other global raises
 :class:`ForbiddenGlobalError`. Nor can a pickle alter what it may use: its BUILD
 instructions (state set on an object) reach only instances of the allowed classes
-(numpy arrays, the loaders' stand-ins), and a dtype only as a plain one (no fields
-or subarrays, whose offsets a crafted file could point anywhere in memory, and the
-flags numpy gives it, which say whether its items are pointers). Nor can it make
-an array hold pointers from its bytes: no object arrays, and no array built by
-calling ndarray on a buffer (numpy pickles arrays through _reconstruct). Used by
-the hand_dapg demo and mjrl policy loaders.
+(numpy arrays, the loaders' stand-ins), and a dtype only once, as a plain number
+type (no fields, subarrays or void bytes, whose sizes and offsets a crafted file
+could point anywhere in memory; numpy's flags for it, which say whether its items
+are pointers). Nor can it make an array hold pointers from its bytes: no array of
+Python objects takes items from the file, and ndarray is never called on a buffer
+(numpy pickles arrays through _reconstruct). Used by the hand_dapg demo and mjrl
+policy loaders.
 """
 
 from __future__ import annotations
@@ -76,6 +77,7 @@ class RestrictedUnpickler(pickle._Unpickler):
         super().__init__(file, encoding=encoding)
         self._allowed = allowed
         self._classes = tuple({v for v in allowed.values() if isinstance(v, type)})
+        self._built_dtypes: list[np.dtype] = []  # each takes its state once: a later BUILD could resize it
         self._source = source
         if persistent_load is not None:
             self.persistent_load = persistent_load
@@ -96,17 +98,25 @@ class RestrictedUnpickler(pickle._Unpickler):
             plain = isinstance(state, tuple) and len(state) >= 5 and state[2:5] == (None, None, None)
             if not plain:
                 raise ForbiddenGlobalError(f"{self._source}: refusing a dtype with fields or subarrays")
+            if target.kind not in "biufc":
+                raise ForbiddenGlobalError(f"{self._source}: refusing a dtype of kind {target.kind!r} "
+                                           "(these files hold numbers)")
+            if any(target is d for d in self._built_dtypes):
+                raise ForbiddenGlobalError(f"{self._source}: refusing to set a dtype's state twice")
+            self._built_dtypes.append(target)
         elif isinstance(target, type) or not isinstance(target, self._classes):
             raise ForbiddenGlobalError(f"{self._source}: refusing to set the state of {type(target).__name__} "
                                        f"{target!r:.60}: only instances of the allowed classes take state")
-        elif isinstance(target, np.ndarray) and any(isinstance(s, np.dtype) and s.hasobject
-                                                    for s in (state if isinstance(state, tuple) else ())):
-            raise ForbiddenGlobalError(f"{self._source}: refusing an array of Python objects (its items are "
-                                       "pointers); these files hold numbers")
+        elif isinstance(target, np.ndarray) and (not isinstance(state, tuple) or any(
+                isinstance(s, np.dtype) and s.hasobject for s in state)):
+            raise ForbiddenGlobalError(f"{self._source}: refusing an array of Python objects, or an array "
+                                       "state that is no tuple (numpy writes one); these files hold numbers")
         super().load_build()
-        if isinstance(target, np.dtype) and target.flags != np.dtype(target.str).flags:
-            raise ForbiddenGlobalError(f"{self._source}: refusing a dtype whose flags are not numpy's for "
-                                       f"{target.str} (they say whether its items are pointers)")
+        if isinstance(target, np.dtype):
+            numpys = np.dtype(target.str)
+            if (target.flags, target.itemsize) != (numpys.flags, numpys.itemsize):
+                raise ForbiddenGlobalError(f"{self._source}: refusing a dtype whose flags or size are not numpy's "
+                                           f"for {target.str} (the flags say whether its items are pointers)")
 
     def _refuse_array_constructor(self, cls: Any) -> None:
         if isinstance(cls, type) and issubclass(cls, np.ndarray):
@@ -124,6 +134,10 @@ class RestrictedUnpickler(pickle._Unpickler):
     def load_newobj_ex(self) -> None:
         self._refuse_array_constructor(self.stack[-3])  # cls.__new__(cls, *args, **kwargs)
         super().load_newobj_ex()
+
+    def _instantiate(self, klass: Any, args: tuple) -> None:  # OBJ and INST: klass(*args)
+        self._refuse_array_constructor(klass)
+        super()._instantiate(klass, args)
 
     dispatch = dict(pickle._Unpickler.dispatch)
     dispatch[pickle.BUILD[0]] = load_build

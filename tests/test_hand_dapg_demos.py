@@ -131,7 +131,27 @@ def _pointer_arrays(target) -> dict:
             "an object dtype's pickle flags cleared": _Reduced(_reconstruct, (np.ndarray, (0,), b"b"),
                                                                (1, (1,), no_pointer_flags, False, address)),
             "object array": _Reduced(_reconstruct, (np.ndarray, (0,), b"b"),
-                                     (1, (1,), np.dtype(object), False, [target]))}
+                                     (1, (1,), np.dtype(object), False, [target])),
+            "object array, its state a list": _Reduced(_reconstruct, (np.ndarray, (0,), b"b"),
+                                                       [1, (1,), np.dtype(object), False, [target]]),
+            "object dtype given no state": _Reduced(_reconstruct, (np.ndarray, (0,), b"b"),
+                                                    (1, (1,), _Reduced(np.dtype, ("O8", False, True)), False, [target])),
+            "float dtype given pointer flags": _Reduced(
+                np.dtype, ("f8", False, True), (3, "<", None, None, None, -1, -1, np.dtype(object).flags))}
+
+
+def _pointer_opcodes(target) -> dict:
+    """The same through the opcodes that call a class without REDUCE (OBJ, INST), and a dtype given its
+    state twice (a second BUILD could resize one that an array already uses)."""
+    address = id(target).to_bytes(8, "little")
+    args = b"K\x01\x85U\x01OC\x08" + address  # (1,), 'O', the address as bytes
+    f8_state = b"(K\x03X\x01\x00\x00\x00<NNNJ\xff\xff\xff\xffJ\xff\xff\xff\xffK\x00t"
+    return {"OBJ": b"\x80\x02(cnumpy\nndarray\n" + args + b"o.",
+            "INST": b"\x80\x02(" + args + b"inumpy\nndarray\n.",
+            "dtype built twice": b"\x80\x02cnumpy\ndtype\nX\x02\x00\x00\x00f8\x89\x88\x87Rq\x01" + f8_state
+                                 + b"bh\x01" + f8_state + b"b\x86.",
+            "void dtype": b"\x80\x02cnumpy\ndtype\nX\x02\x00\x00\x00V8\x89\x88\x87R"
+                          b"(K\x03X\x01\x00\x00\x00|NNNK\x08K\x01K\x00tb."}
 
 
 @pytest.mark.parametrize("loader", [load_hand_dapg_demos, load_mjrl_policy])
@@ -140,9 +160,19 @@ def test_an_array_cannot_take_pointers_from_the_file(tmp_path, loader, how):
     target = ["what the pointer would reach"]
     bad = tmp_path / "pointer.pickle"
     bad.write_bytes(pickle.dumps([{"observations": _pointer_arrays(target)[how]}], protocol=3))
-    with pytest.raises(ValueError, match=r"pointer\.pickle.*refusing (to call numpy\.ndarray|a dtype whose flags|"
-                                         r"an array of Python objects)"):
+    with pytest.raises(ValueError, match=r"pointer\.pickle.*refusing (to call numpy\.ndarray|a dtype of kind 'O'|"
+                                         r"an array of Python objects|a dtype whose flags or size)"):
         loader(bad)
+
+
+@pytest.mark.parametrize("how", list(_pointer_opcodes(None)))
+def test_no_other_opcode_makes_an_array_take_pointers_or_a_dtype_change_size(tmp_path, how):
+    target = ["what the pointer would reach"]
+    bad = tmp_path / "opcodes.pickle"
+    bad.write_bytes(_pointer_opcodes(target)[how])
+    with pytest.raises(ValueError, match=r"opcodes\.pickle.*refusing (to call numpy\.ndarray|to set a dtype's state "
+                                         r"twice|a dtype of kind 'V')"):
+        load_hand_dapg_demos(bad)
 
 
 def _demo(obs=(3, 2), act=(3, 1), rew=(3,), init=None) -> dict:
