@@ -32,9 +32,15 @@ def write_atomically(path: Path, write: Callable[[IO], None], mode: str = "wb") 
 
 
 def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+    """The process's umask, read without setting it where Linux tells it (setting it, even for an instant,
+    would apply to files other threads make then)."""
+    try:
+        status = Path("/proc/self/status").read_text()
+        return int(next(line.split()[1] for line in status.splitlines() if line.startswith("Umask:")), 8)
+    except (OSError, StopIteration, ValueError, IndexError):
+        mask = os.umask(0)
+        os.umask(mask)
+        return mask
 
 
 def write_text_atomically(path: Path, text: str) -> Path:

@@ -289,9 +289,10 @@ def recorded_demos_name(config: dict) -> str:
     """demos.name of a saved run; none if its algorithm read no demos (older runs recorded the default)."""
     demos = saved_demos_name(config.get("demos") or {})
     try:
-        return demos_read(config.get("algo") or {}, demos)
+        reads = saved_algo_config(dict(config.get("algo") or {})).reads_demos()  # its family's, strictly
     except (TypeError, ValueError):
         return demos  # an algo section of no known family: trust what was recorded
+    return demos if reads else "none"
 
 
 def thread_checks(cfg) -> list[tuple]:

@@ -585,6 +585,12 @@ def test_a_run_saved_before_demos_name_or_an_algo_setting_existed_still_resumes(
     assert json.loads((run / "config.json").read_text())["demos"]["name"] == "human"
 
 
+def test_a_saved_algo_section_of_no_known_family_keeps_its_recorded_demos():
+    """Another tool's run (td3 shares keys with DDPG, which reads no demos): the report trusts its record."""
+    saved = {"algo": {"name": "td3", "batch_size": 256, "policy_noise": 0.2}, "demos": {"name": "expert"}}
+    assert recorded_demos_name(saved) == "expert"
+
+
 @needs_shared
 def test_a_run_without_demos_records_none_and_resumes_an_older_record_of_the_default(tmp_path):
     run = tmp_path / "run"

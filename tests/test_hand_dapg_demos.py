@@ -134,8 +134,8 @@ def _pointer_arrays(target) -> dict:
                                      (1, (1,), np.dtype(object), False, [target])),
             "object array, its state a list": _Reduced(_reconstruct, (np.ndarray, (0,), b"b"),
                                                        [1, (1,), np.dtype(object), False, [target]]),
-            "object dtype given no state": _Reduced(_reconstruct, (np.ndarray, (0,), b"b"),
-                                                    (1, (1,), _Reduced(np.dtype, ("O8", False, True)), False, [target])),
+            "object dtype given no state": _Reduced(
+                _reconstruct, (np.ndarray, (0,), b"b"), (1, (1,), _Reduced(np.dtype, ("O8", False, True)), False, [target])),
             "float dtype given pointer flags": _Reduced(
                 np.dtype, ("f8", False, True), (3, "<", None, None, None, -1, -1, np.dtype(object).flags))}
 
