@@ -4,9 +4,9 @@ Nothing outside the allowlist is imported or called; any other global raises
 :class:`ForbiddenGlobalError`. Nor can a pickle alter what it may use: its BUILD
 instructions (state set on an object) reach only instances of the allowed classes
 (numpy arrays, the loaders' stand-ins), and a dtype only once, as a plain number
-type (no fields, subarrays or void bytes, whose sizes and offsets a crafted file
-could point anywhere in memory; numpy's flags for it, which say whether its items
-are pointers). Nor can it make an array hold pointers from its bytes: no array of
+or string type (no fields, subarrays or void bytes, whose sizes and offsets a
+crafted file could point anywhere in memory, and no later resizing under an array
+that uses it; numpy's flags for it, which say whether its items are pointers). Nor can it make an array hold pointers from its bytes: no array of
 Python objects takes items from the file, and ndarray is never called on a buffer
 (numpy pickles arrays through _reconstruct). Used by the hand_dapg demo and mjrl
 policy loaders.
@@ -98,9 +98,9 @@ class RestrictedUnpickler(pickle._Unpickler):
             plain = isinstance(state, tuple) and len(state) >= 5 and state[2:5] == (None, None, None)
             if not plain:
                 raise ForbiddenGlobalError(f"{self._source}: refusing a dtype with fields or subarrays")
-            if target.kind not in "biufc":
+            if target.kind not in "biufcSU":
                 raise ForbiddenGlobalError(f"{self._source}: refusing a dtype of kind {target.kind!r} "
-                                           "(these files hold numbers)")
+                                           "(these files hold numbers and strings)")
             if any(target is d for d in self._built_dtypes):
                 raise ForbiddenGlobalError(f"{self._source}: refusing to set a dtype's state twice")
             self._built_dtypes.append(target)
