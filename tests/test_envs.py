@@ -598,6 +598,12 @@ def test_unstable_simulation_is_flagged_and_reset():
     assert out["next", "done"][:, 0].tolist() == [True, False] and not out["next", "truncated"].any()
     assert td["step_count"][:, 0].tolist() == [0, 1]
     assert np.isfinite(env._sim.qpos).all()
+    # a restarted simulation stepped on without an env reset: a second divergence is flagged too
+    # (MuJoCo's restart clears its warning count before counting the new one, so the count stays 1)
+    for _ in range(2):
+        env._sim.qvel[0] = 1e12
+        out = env.step(out["next"].set("action", torch.zeros(2, 26)))
+        assert out["next", "unstable"][:, 0].tolist() == [True, False]
 
 
 def test_bad_input_messages():

@@ -92,7 +92,7 @@ class AdroitEnv(EnvBase):
         self.batch = Batch(model, num_envs, nthread=int(threads))
 
         self._sim = SimArrays(**{f: self.batch.bind(f) for f in SimArrays.__dataclass_fields__})
-        self._ctrl, self._time = self.batch.bind("ctrl"), self.batch.bind("time")
+        self._ctrl = self.batch.bind("ctrl")
         fields = [f for f, *_ in self.task.randomisation] + [f for f, _ in self.task.state_fields.values()]
         fields += SCALED_FIELDS if self.scaling.active else ()
         self._fields = {f: self.batch.expand(f) for f in dict.fromkeys(fields)}  # the fields resets write
@@ -255,11 +255,11 @@ class AdroitEnv(EnvBase):
         if invalid.any():
             a = np.where(invalid[:, None], 0.0, a)
         self._ctrl[:] = self._act_mid + np.clip(a, -1.0, 1.0) * self._act_rng
-        warnings = self._divergence_warnings()
-        time = self._time.copy()
+        # MuJoCo resets a diverged simulation itself, clearing its warnings before it counts this one:
+        # counted from zero, a simulation that diverges again before any env reset is still seen
+        self.batch.warning[:, _DIVERGENCE, 1] = 0
         self.batch.step(nstep=FRAME_SKIP)
-        # MuJoCo resets a diverged simulation itself (its time restarts) and counts a warning
-        unstable = (self._divergence_warnings() > warnings) | (self._time < time)
+        unstable = self._divergence_warnings() > 0
         unstable |= ~(np.isfinite(self._sim.qpos).all(1) & np.isfinite(self._sim.qvel).all(1))
         self.step_count += 1
         return self._output(invalid, unstable)
