@@ -402,6 +402,28 @@ def test_a_resized_ball_starts_resting_on_the_table_and_a_resized_hammer_keeps_i
     np.testing.assert_allclose(hammer._fields["body_ipos"][:, body], 1.5 * hammer.batch.model.body_ipos[[body, body]])
 
 
+def test_a_resized_ball_earns_the_lifted_bonus_only_when_lifted():
+    """The shaped reward's "lifted" term: the ball's centre above 0.04 m, 5 mm above its rest at the
+    modelled size; a ball of size 1.2 rests at 0.042 m, so its threshold is 0.047 m."""
+    env = make_env("relocate", num_envs=4, seed=0, size_scale=1.2, threads=1)
+    env.reset()
+    env._sim.qpos[:, 32] = [0.0, 0.004, 0.0045, 0.006]  # the ball's height above its start (0.042 m)
+    env.batch.forward()
+    obj, palm, target = (env._sim.xpos[:, env.task.obj], env._sim.site_xpos[:, env.task.palm],
+                         env._sim.site_xpos[:, env.task.target])
+    np.testing.assert_allclose(obj[:, 2], [0.042, 0.046, 0.0465, 0.048], atol=1e-12)
+    d = lambda x: np.linalg.norm(x, axis=1)  # noqa: E731
+    assert (d(obj - target) > 0.1).all()  # no goal bonus in the way
+    lifted = np.array([0.0, 0.0, 0.0, 1.0])
+    expected = -0.1 * d(palm - obj) + lifted * (1.0 - 0.5 * d(palm - target) - 0.5 * d(obj - target))
+    np.testing.assert_allclose(env.task.evaluate(env._sim, env.size_scales).shaped_reward, expected, rtol=1e-12)
+    # stepped: a ball of size 1.2 left on the table earns no bonus (before, 0.04 m paid it at rest)
+    td = env.reset()
+    for _ in range(20):
+        td = env.step(td.set("action", torch.zeros(4, 30)))["next"]
+    palm_obj = d(env._sim.site_xpos[:, env.task.palm] - env._sim.xpos[:, env.task.obj])
+    np.testing.assert_allclose(td["reward"][:, 0].numpy(), -0.1 * palm_obj, rtol=1e-5)
+
 def _scaled_by_mujoco(task: str, size: float, drawn: mujoco.MjModel) -> mujoco.MjModel:
     """The task's model with its object's geoms, sites and centre of mass scaled in the MJCF, compiled by
     MuJoCo, its bodies placed as in drawn (a reset's model): what dexrl's per-simulation edit of the

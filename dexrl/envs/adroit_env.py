@@ -274,7 +274,7 @@ class AdroitEnv(EnvBase):
         col = lambda x: torch.from_numpy(np.ascontiguousarray(x)).reshape(n, 1)  # noqa: E731
         out = {"observation": torch.from_numpy(self.task.observe(self._sim).astype(np.float32))}
         if stepped:
-            outcome = self.task.evaluate(self._sim)
+            outcome = self.task.evaluate(self._sim, self.size_scales)
             goal = outcome.goal
             self.goal_steps += goal
             # MuJoCo restarted an unstable simulation: its next observation is no successor, nothing to bootstrap

@@ -74,5 +74,6 @@ class Task:
     def observe(self, sim: SimArrays) -> np.ndarray:
         raise NotImplementedError
 
-    def evaluate(self, sim: SimArrays) -> Outcome:
+    def evaluate(self, sim: SimArrays, size: np.ndarray) -> Outcome:
+        """The step's outcome; size is each simulation's object size scale (1: as modelled)."""
         raise NotImplementedError

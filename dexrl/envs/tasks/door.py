@@ -34,7 +34,7 @@ class Door(Task):
             [sim.qpos[:, 1:28], sim.qpos[:, self.latch, None], hinge, palm, handle, palm - handle, door_open], 1
         )
 
-    def evaluate(self, sim):
+    def evaluate(self, sim, size):
         hinge = sim.qpos[:, self.hinge]
         palm, handle = sim.site_xpos[:, self.palm], sim.site_xpos[:, self.handle]
         reward = -0.1 * norm(palm - handle) - 0.1 * (hinge - 1.57) ** 2 - 1e-5 * (sim.qvel**2).sum(1)

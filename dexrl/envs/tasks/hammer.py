@@ -38,7 +38,7 @@ class Hammer(Task):
             1,
         )
 
-    def evaluate(self, sim):
+    def evaluate(self, sim, size):
         hammer, palm = sim.xpos[:, self.obj], sim.site_xpos[:, self.palm]
         head, nail, goal = sim.site_xpos[:, self.tool], sim.site_xpos[:, self.nail], sim.site_xpos[:, self.goal]
         dist = norm(nail - goal)

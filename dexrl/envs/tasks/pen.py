@@ -41,7 +41,7 @@ class Pen(Task):
             [sim.qpos[:, :-6], pen_pos, sim.qvel[:, -6:], pen_axis, tar_axis, pen_pos - desired, pen_axis - tar_axis], 1
         )
 
-    def evaluate(self, sim):
+    def evaluate(self, sim, size):
         pen_pos = sim.xpos[:, self.obj]
         pen_axis, tar_axis = self._axes(sim)
         dist = norm(pen_pos - sim.site_xpos[:, self.eps_ball])

@@ -34,10 +34,11 @@ class Relocate(Task):
         obj, palm, target = self._points(sim)
         return np.concatenate([sim.qpos[:, :30], palm - obj, palm - target, obj - target], 1)
 
-    def evaluate(self, sim):
+    def evaluate(self, sim, size):
         obj, palm, target = self._points(sim)
         dist = norm(obj - target)
-        lifted = obj[:, 2] > 0.04
+        # the released code's threshold, 5 mm above the ball at rest; a resized ball rests higher or lower
+        lifted = obj[:, 2] > 0.04 + self.object_rest_height * (size - 1.0)
         reward = -0.1 * norm(palm - obj)
         reward = reward + lifted * (1.0 - 0.5 * norm(palm - target) - 0.5 * dist)
         reward = reward + 10.0 * (dist < 0.1) + 20.0 * (dist < 0.05)
