@@ -584,6 +584,25 @@ def test_dexrl_eval_folders_show_their_result_and_name_their_damaged_files(tmp_p
     assert "<td>0.87</td>" in html and "<td>2345.6</td>" in html and "door.pt" in html
 
 
+def test_runs_and_evaluations_inside_a_run_folder_are_found_each_with_its_own_videos(tmp_path):
+    """A run made at a sweep's root, or dexrl-eval written beside its run (hydra.run.dir=<run>/eval): every
+    run and evaluation below is found, and a video belongs to the folder that holds it, not to its parents."""
+    outer = write_run(tmp_path, "door", "npg", "shaped", 0, n=140, train=[0.1])
+    inner = write_run(outer, "door", "npg", "shaped", 1, n=150, train=[0.1])
+    evaluation = outer / "eval"
+    evaluation.mkdir()
+    (evaluation / "episodes.json").write_text(json.dumps({"task": "door", "success_rate": 0.5, "episodes": 2}))
+    for folder in (outer, evaluation):
+        (folder / "video_0.mp4").write_bytes(b"\0")
+    (outer / "checkpoints").mkdir()  # a run's own folders hold no runs
+    write_run(outer / "checkpoints", "door", "npg", "shaped", 2, n=160, train=[0.1])
+    report = write_report([tmp_path], tmp_path / "out")
+    assert sorted(r.path for r in report.runs) == [outer, inner] and not report.skipped
+    assert {r.path: r.videos for r in report.runs} == {outer: [outer / "video_0.mp4"], inner: []}
+    assert [(e.path, e.videos) for e in report.evaluations] == [(evaluation, [evaluation / "video_0.mp4"])]
+    assert "| door | NPG (sh) | 2 | 0: 140, 1: 150 |" in (tmp_path / "out" / "table1.md").read_text()
+
+
 def test_eleven_methods_get_eleven_colours():
     """Door's panel holds 11 methods; tab10 alone would give the 11th the 1st's colour."""
     methods = [f"m{i}" for i in range(11)]

@@ -7,10 +7,11 @@ import yaml
 from .._errors import first_line
 from .evaluations import EPISODES, Evaluation, read_evaluation
 from .grid import GRID_CSV
-from ..run_folder import CONFIG_FILE, FAILURE_FILE, SUMMARY_FILE
+from ..run_folder import CHECKPOINT_DIR, CONFIG_FILE, FAILURE_FILE, SUMMARY_FILE
 from .runs import Run, Skipped, flag_repeated_seeds, label_variants, read_run
 
 RUN_FILES = (CONFIG_FILE, SUMMARY_FILE, FAILURE_FILE)
+OWN_FOLDERS = {CHECKPOINT_DIR, "metrics", "wandb"}  # what a run writes inside its folder: nothing else to find
 
 
 def _kind(path: Path) -> str:
@@ -46,8 +47,18 @@ def discover(dirs: list[Path]) -> tuple[list[Run], list[Evaluation], list[Skippe
             except Exception as e:  # a malformation no check above foresaw: listed, never fatal
                 found = Skipped(path, f"unreadable ({type(e).__name__}: {first_line(e)})")
             {Run: runs, Evaluation: evaluations, Skipped: skipped}[type(found)].append(found)
-        elif not kind:
-            pending[:0] = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith("."))
+        # a folder can hold more inside it, a run or an evaluation too (hydra.run.dir=<run>/eval)
+        own = OWN_FOLDERS if kind == "run" else set()
+        pending[:0] = sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith(".")
+                             and p.name not in own)
+    _keep_own_videos(runs, {x.path for x in (*runs, *evaluations, *skipped)})
     label_variants(runs)
     flag_repeated_seeds(runs)
     return runs, evaluations, skipped
+
+
+def _keep_own_videos(runs: list[Run], found: set[Path]) -> None:
+    """A run's videos, without those of a run or evaluation found inside its folder (shown with that one)."""
+    for run in runs:
+        run.videos = [v for v in run.videos
+                      if not any(f in v.parents and run.path in f.parents for f in found)]
