@@ -132,6 +132,9 @@ def test_a_run_folder_that_cannot_be_made_is_refused_before_hydra_makes_it(tmp_p
         p = dexrl_command("train", *args, cwd=tmp_path)
         assert p.returncode == 2 and p.stderr == ("dexrl: error: algo.name must be a plain name (letters, digits, _, "
                                                   "- and .; it names the run's folder), got '../../x'\n"), p.stderr
+    for key in ("hydra.run.dir", "hydra.sweep.dir"):  # empty: Hydra would write into the current folder
+        p = dexrl_command("train", *(["-m", "seed=0,1"] if "sweep" in key else []), f"{key}=", cwd=tmp_path)
+        assert p.returncode == 2 and p.stderr == f"dexrl: error: {key} must name a folder, got ''\n", p.stderr
     long = tmp_path / ("a" * 300) / "run"
     p = dexrl_command("train", f"hydra.run.dir={long}", cwd=tmp_path)
     assert p.returncode == 2 and p.stderr == f"dexrl: error: hydra.run.dir={long}: File name too long\n", p.stderr

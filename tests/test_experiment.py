@@ -527,8 +527,17 @@ def test_a_run_whose_config_file_is_unreadable_is_refused_by_name_on_resume(tmp_
     config = tmp_path / "run" / "config.json"
     config.write_text(config.read_text()[:40])
     with pytest.raises(RunRefused, match=re.escape(f"resume=true in {tmp_path / 'run'}, but its config {config} "
-                                                   "cannot be read (")):
+                                                   "cannot be read (")) as refused:
         Experiment(composed(*base, "iterations=2", "resume=true"), tmp_path / "run")
+    # Hydra's copy of the config is the refused command's own, no record of the run to restore from
+    assert "its .hydra/config.yaml is this command's" in str(refused.value)
+
+
+def test_resume_in_a_folder_without_checkpoints_says_it_starts_a_new_run(tmp_path, caplog):
+    """A folder name that differs from the run's (an override left out): resume=true starts afresh, and says so."""
+    with caplog.at_level(logging.INFO, logger="dexrl"):
+        Experiment(composed("algo=npg", *TINY, "iterations=1", "resume=true"), tmp_path / "other")
+    assert f"resume=true, but {tmp_path / 'other'} holds no checkpoint: starting a new run" in caplog.text
 
 
 @needs_shared

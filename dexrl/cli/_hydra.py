@@ -162,6 +162,8 @@ class RunFolderCheck(Callback):
             if str(e).startswith(REFUSED_NAME):
                 self._refuse(first_line(e).removeprefix(REFUSED_NAME))
             return  # what else fails to resolve here (hydra.job.num in a sweep) Hydra resolves, or reports, itself
+        if writable and not str(folder or "").strip():  # Hydra would write the run into the current folder
+            self._refuse(f"hydra.{key} must name a folder, got {folder!r}")
         if writable:
             try:
                 check_writable_folder(Path(folder), f"hydra.{key}={folder}")

@@ -180,6 +180,8 @@ class Experiment:
         self.finished = self._finished_summary() if cfg.resume else None
         if self.finished is not None:
             return  # nothing left to do: run() returns the saved summary
+        if cfg.resume and resume_from is None:  # a folder name that differs from the run's, say
+            LOGGER.info("resume=true, but %s holds no checkpoint: starting a new run", self.run_dir)
         self._lock = claim_run_folder(self.run_dir)
         if resume_from is None:  # a run in progress from here on (dexrl-report), until its setup fails
             self._write_config()
@@ -239,8 +241,8 @@ class Experiment:
         except (OSError, ValueError) as e:
             raise RunRefused(f"resume=true in {self.run_dir}, but its config {config_file} cannot be read "
                              f"({first_line(e)}): the run's own record of its "
-                             "settings is needed to continue it; the composed config is also in .hydra/config.yaml "
-                             "there") from None
+                             "settings is needed to continue it (its .hydra/config.yaml is this command's, which "
+                             "Hydra wrote just now); or start the run in another folder") from None
         if not isinstance(saved, dict):
             raise RunRefused(f"resume=true in {self.run_dir}, but its config {config_file} is not a JSON object")
         now = json.loads(json.dumps(asdict(self.cfg)))
