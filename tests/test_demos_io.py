@@ -86,6 +86,20 @@ def test_save_load_round_trip_is_exact(tmp_path):
     assert [len(d["actions"]) for d in load_demos(path, "door")] == [5, 1, 12]
 
 
+def test_demos_made_with_a_scaled_object_warn_when_used_with_another(tmp_path, caplog):
+    """dexrl-demos generate records the object's scales: a replay or training outside them is told so."""
+    path = save_demos(tmp_path / "door.hdf5", [fake_demo(np.random.default_rng(0), 5)], "door",
+                      metadata={"mass_scale": 3.0, "size_scale": 1.0})
+    for scales, warned in ((dict(), True), (dict(mass_scale=3.0), False), (dict(mass_scale=[2.0, 4.0]), False),
+                           (dict(mass_scale=[0.5, 2.0]), True)):
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="dexrl"):
+            load_demos(path, "door", **scales)
+        expected = (f"demo file {path} was recorded with mass_scale=3.0, used here with "
+                    f"mass_scale={scales.get('mass_scale', 1.0)}: its states and returns are another object's")
+        assert [r.getMessage() for r in caplog.records] == ([expected] if warned else []), scales
+
+
 def test_demo_without_final_observation_or_flags(tmp_path):
     rng = np.random.default_rng(1)
     demo = fake_demo(rng, 4, final=False, flags=False)

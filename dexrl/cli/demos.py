@@ -42,7 +42,7 @@ def _replay(cfg) -> None:
     refuse_bad_values([(config.skip >= 0, "skip", ">= 0 (leading steps left out of both returns)", config.skip),
                        *thread_checks(config)])
     config.task.check()
-    demos = load_demos(config.path, config.task.name)
+    demos = load_demos(config.path, config.task.name, config.task.mass_scale, config.task.size_scale)
     result = replay_demos(config.task.name, demos, skip=config.skip, source=config.path, threads=config.threads,
                           mass_scale=config.task.mass_scale, size_scale=config.task.size_scale)
     print(f"{'demo':>4} {'recorded':>10} {'replayed':>10} {'ratio':>7} {'goal_steps':>10} {'success':>7}")

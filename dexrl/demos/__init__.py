@@ -1,12 +1,15 @@
 """Demonstrations: readers (hand_dapg pickles, dexrl and Minari HDF5), writers, replay, expert generation."""
 
 import hashlib
+import logging
+from numbers import Real
 from pathlib import Path
 
 import numpy as np
 
 from ..envs import TASKS, check_task
 from ..envs.model import load_model
+from ..envs.variations import Scale, parse_scale
 from .hand_dapg import load_hand_dapg_demos
 from .minari import DatasetNotFoundError, find_minari_dataset, is_dataset_id
 from .store import demo_file_attrs, read_hdf5_episodes, save_demos
@@ -16,11 +19,12 @@ def expert_demos_file(task: str) -> str:
     """The file name of a task's expert-made demos (conf/demos/expert.yaml reads <data dir>/<it>)."""
     return f"{task}-expert-v0.hdf5"
 
+LOGGER = logging.getLogger(__name__)
 PICKLE_SUFFIXES = (".pickle", ".pkl")
 HDF5_SUFFIXES = (".hdf5", ".h5")
 
 
-def load_demos(path_or_id, task: str) -> list[dict]:
+def load_demos(path_or_id, task: str, mass_scale: Scale = 1.0, size_scale: Scale = 1.0) -> list[dict]:
     """Demos from a file or a Minari dataset, refused unless their sizes fit the task and their values are finite.
 
     path_or_id: an existing ``.pickle``/``.pkl`` (hand_dapg demos), an existing
@@ -41,7 +45,9 @@ def load_demos(path_or_id, task: str) -> list[dict]:
             demos = load_hand_dapg_demos(path)
         elif suffix in HDF5_SUFFIXES:
             demos = read_hdf5_episodes(path)
-            recorded_task = demo_file_attrs(path).get("task")
+            attrs = demo_file_attrs(path)
+            recorded_task = attrs.get("task")
+            _warn_of_other_scales(path, attrs, {"mass_scale": mass_scale, "size_scale": size_scale})
         else:
             raise ValueError(f"demo file {path}: unknown kind {suffix or '(no suffix)'!r}; expected a hand_dapg "
                              f"pickle ({', '.join(PICKLE_SUFFIXES)}), an HDF5 file ({', '.join(HDF5_SUFFIXES)}) "
@@ -80,6 +86,16 @@ def load_demos(path_or_id, task: str) -> list[dict]:
             d["init_state_dict"] = {k: v for k, v in d["init_state_dict"].items() if k in keep}
     _check_initial_states(demos, path)
     return demos
+
+
+def _warn_of_other_scales(path: Path, attrs: dict, scales: dict[str, Scale]) -> None:
+    """A file that dexrl-demos generate made with a scaled object, used with an object outside that scale."""
+    for name, scale in scales.items():
+        recorded = attrs.get(name)
+        low, high = parse_scale(name, scale)
+        if isinstance(recorded, Real) and not low <= recorded <= high:
+            LOGGER.warning("demo file %s was recorded with %s=%s, used here with %s=%s: its states and returns are "
+                           "another object's", path, name, recorded, name, scale)
 
 
 def _check_initial_states(demos: list[dict], path) -> None:

@@ -280,7 +280,7 @@ class Experiment:
         if not cfg.algo.reads_demos():
             return None
         try:
-            demos = load_demos(cfg.demos.path, cfg.task.name)
+            demos = load_demos(cfg.demos.path, cfg.task.name, cfg.task.mass_scale, cfg.task.size_scale)
         except FileNotFoundError as e:
             raise FileNotFoundError(f"{e}; {missing_demos_hint(cfg.task.name, cfg.demos.path)}") from None
         if cfg.algo.replays_demos():
