@@ -16,7 +16,7 @@ from PIL import Image
 from commands import REPO, report_cli
 from dexrl.report import write_report
 from dexrl.report.curves import band, bands_by_task
-from dexrl.report.figures import method_colors
+from dexrl.report.figures import curves_figure, method_colors
 from dexrl.report.grid import write_grid
 from dexrl.experiment.experiment import claim_run_folder
 from dexrl.report.html import _video
@@ -357,6 +357,23 @@ def test_curves_are_the_mean_and_spread_over_seeds(sweep):
     evals = band(runs, "eval/success_rate")  # seed 2 logged iteration 0 only
     np.testing.assert_allclose(evals.x, [0, 1, 2])
     np.testing.assert_allclose(evals.mean, [0.0, 0.4, 0.95])
+
+
+def test_a_curve_over_fewer_seeds_is_dashed_and_its_legend_says_so(tmp_path):
+    """A seed extended past the others (or one cut short): its tail is that seed's alone, not the method's mean."""
+    runs = [read_run(write_run(tmp_path, "door", "npg", "shaped", 0, train=[0.1, 0.2, 0.3, 0.9])),
+            read_run(write_run(tmp_path, "door", "npg", "shaped", 1, train=[0.3, 0.4]))]
+    b = band(runs, "train/success_rate")
+    assert b.count.tolist() == [2, 2, 1, 1] and b.partial.tolist() == [False, False, True, True]
+    assert b.label() == "2 seeds (dashed: fewer)"
+    fig = curves_figure(runs, "success_rate", "iterations")
+    solid, dashed = fig.axes[0].lines[:2]
+    assert solid.get_linestyle() == "-" and dashed.get_linestyle() == "--"
+    np.testing.assert_allclose(solid.get_ydata(), [0.2, 0.3, np.nan, np.nan])
+    np.testing.assert_allclose(dashed.get_ydata(), [np.nan, 0.3, 0.3, 0.9])  # joined to the solid part
+    assert "2 seeds (dashed: fewer)" in fig.axes[-1].get_legend().get_texts()[0].get_text()
+    alike = band(runs[:1], "train/success_rate")  # one seed: its whole curve is over all the seeds there are
+    assert not alike.partial.any() and alike.label() == "1 seed"
 
 
 def test_curves_of_two_methods_with_one_label_are_both_kept(tmp_path):

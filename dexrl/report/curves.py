@@ -17,10 +17,16 @@ class Band:
     high: np.ndarray
     seeds: int  # runs that logged the curve
     running: int  # of those, runs still in progress (no summary.json yet)
+    count: np.ndarray  # at each point, the seeds with a value there: fewer where some ended, or had not begun
+
+    @property
+    def partial(self) -> np.ndarray:
+        """The points over fewer than all the seeds: the mean of a seed that ran on is no mean of the method."""
+        return self.count < self.seeds
 
     def label(self) -> str:
-        running = f" ({self.running} running)" if self.running else ""
-        return f"{self.seeds} seed{'s' if self.seeds != 1 else ''}{running}"
+        notes = [f"{self.running} running"] * bool(self.running) + ["dashed: fewer"] * bool(self.partial.any())
+        return f"{self.seeds} seed{'s' if self.seeds != 1 else ''}" + (f" ({'; '.join(notes)})" if notes else "")
 
 
 def band(runs: list[Run], curve: str, x: str = "iterations") -> Optional[Band]:
@@ -54,7 +60,8 @@ def band(runs: list[Run], curve: str, x: str = "iterations") -> Optional[Band]:
         row[inside] = np.interp(grid[inside], xs, ys)
     with warnings.catch_warnings():  # a point no seed has a number for (each logged nan) stays nan: a gap
         warnings.simplefilter("ignore", RuntimeWarning)
-        return Band(grid, np.nanmean(stacked, 0), np.nanmin(stacked, 0), np.nanmax(stacked, 0), logged, running)
+        return Band(grid, np.nanmean(stacked, 0), np.nanmin(stacked, 0), np.nanmax(stacked, 0), logged, running,
+                    (~np.isnan(stacked)).sum(0))
 
 
 def bands_by_task(runs: list[Run], curve: str, x: str) -> dict[str, dict[tuple, Band]]:

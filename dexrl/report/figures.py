@@ -10,7 +10,7 @@ from matplotlib import colormaps
 from matplotlib.figure import Figure
 from matplotlib.ticker import EngFormatter, MaxNLocator
 
-from .curves import bands_by_task
+from .curves import Band, bands_by_task
 from .runs import Run
 from .table import TASK_ORDER, method_label
 
@@ -30,6 +30,25 @@ def method_colors(methods: list[str]) -> dict[str, tuple]:
 
 
 def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optional[Path]:
+    """curves_figure as a PNG at path; None if no run logged the metric."""
+    fig = curves_figure(runs, metric, x)
+    if fig is None:
+        return None
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def _plot_mean(ax, b: Band, color) -> object:
+    """The mean over seeds, solid where every seed has a value and dashed where fewer do; the solid line."""
+    marker = {"marker": "o" if len(b.x) < 30 else None, "markersize": 3}
+    (line,) = ax.plot(b.x, np.where(b.partial, np.nan, b.mean), color=color, **marker)
+    if b.partial.any():  # with the points beside it, so that the dashed part joins the solid one
+        joined = b.partial | np.r_[b.partial[1:], False] | np.r_[False, b.partial[:-1]]
+        ax.plot(b.x, np.where(joined, b.mean, np.nan), color=color, linestyle="--", **marker)
+    return line
+
+
+def curves_figure(runs: list[Run], metric: str, x: str) -> Optional[Figure]:
     """metric ("success_rate" or "return") against x ("iterations" or "env_steps"): a row for the
     sampled (train/) and one for the mean policy (eval/), a column per task; the mean over seeds
     with their min–max shaded. None if no run logged it."""
@@ -54,9 +73,7 @@ def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optiona
     for (_, policy), bands, row_axes in zip(ROWS, rows, axes):
         for task, ax in zip(tasks, row_axes):
             for method, b in bands.get(task, {}).items():
-                (line,) = ax.plot(b.x, b.mean, color=colors[method],
-                                  marker="o" if len(b.x) < 30 else None, markersize=3)
-                handles[task].setdefault(method, line)
+                handles[task].setdefault(method, _plot_mean(ax, b, colors[method]))
                 ax.fill_between(b.x, b.low, b.high, color=colors[method], alpha=0.2, linewidth=0)
             ax.set_title(f"{task}: {policy}")
             ax.set_xlabel(AXES[x])
@@ -73,8 +90,7 @@ def learning_curves(runs: list[Run], metric: str, x: str, path: Path) -> Optiona
         methods_here = list(handles[task])  # every task listed has a curve in some row
         ax.legend([handles[task][m] for m in methods_here], [labels[task][m] for m in methods_here],
                   fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.22), frameon=False)
-    fig.savefig(path, dpi=DPI)
-    return path
+    return fig
 
 
 def heatmap(cells: list[dict], path: Path, title: str) -> Path:
