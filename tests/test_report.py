@@ -261,7 +261,8 @@ def test_broken_failed_and_running_runs_are_reported_not_fatal(report):
     assert (running.task, running.seed, running.iterations_done, running.iterations_planned) == ("hammer", 3, 3, 100)
     assert running.warnings == ["train/success_rate.csv: 1 malformed line(s) ignored"]
     hammer = bands_by_task(result.runs, "train/success_rate", "iterations")["hammer"]
-    assert hammer["npg", "sparse", "human", ""].label() == "3 seeds (1 running)"  # two finished, one running
+    # two finished after one iteration, one running at its third: iterations 2 and 3 are its own
+    assert hammer["npg", "sparse", "human", ""].label() == "3 seeds (1 running; dashed: fewer)"
     html = (out / "report.html").read_text()
     assert html.count('<span class="in-progress">in progress</span>') == 1
     for reason in reasons.values():
