@@ -411,6 +411,22 @@ def test_runs_that_differ_in_a_setting_are_separate_methods_named_by_it(tmp_path
     assert sorted(k[-1] for k in bands) == ["algo.step_size=0.05", "algo.step_size=0.1", "algo.step_size=0.2"]
 
 
+def test_runs_on_two_demo_files_of_one_name_are_separate_methods(tmp_path):
+    """Expert demos made in two ways, both demos=expert: two rows, named by the file, not one pooled row."""
+    paths = {0: "data/hammer-expert-v0.hdf5", 1: "data/actuator/hammer-expert-v0.hdf5"}
+    for root, (seed, path) in zip(("a", "b"), paths.items()):
+        run = write_run(tmp_path / root, "hammer", "dapg", "sparse", seed, n=42 + 14 * seed, train=[0.1],
+                        demos="expert")
+        config = json.loads((run / "config.json").read_text())
+        config["demos"]["path"] = path
+        (run / "config.json").write_text(json.dumps(config))
+    write_run(tmp_path / "c", "pen", "dapg", "sparse", 0, n=9, train=[0.1], demos="expert")  # another task's file
+    report = write_report([tmp_path], tmp_path / "out")
+    assert sorted(r.variant for r in report.runs) == ["", *(f"demos.path={p}" for p in sorted(paths.values()))]
+    table = (tmp_path / "out" / "table1.md").read_text()
+    assert "| 42 |" in table and "| 56 |" in table and "49" not in table
+
+
 def test_ddpg_runs_that_learn_after_rounds_of_other_sizes_are_separate_methods(tmp_path):
     """An off-policy agent learns after each round of num_envs episodes, so num_envs tells DDPG runs apart
     (0 is trajectories_per_iter); an on-policy run samples the same episodes' count in any rounds."""

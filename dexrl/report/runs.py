@@ -31,6 +31,12 @@ CONFIG_FILES = (CONFIG_FILE, ".hydra/config.yaml")
 VARIANT_SECTIONS = ("task", "algo", "reward")  # a run's settings whose differences make another method
 CONFIG_SECTIONS = (*VARIANT_SECTIONS, "demos")  # mappings in every config dexrl writes
 IDENTITY = ("task.name", "algo.name", "reward.type")  # already in the key
+DEMO_FILE = "demos.path"  # two files of one demos.name (expert demos made two ways) are two methods
+
+
+def _per_task(setting: str) -> bool:
+    """A setting compared among the runs of one task: the task's own, and the demo file, which is the task's."""
+    return setting.startswith("task.") or setting == DEMO_FILE
 
 
 @dataclass
@@ -80,6 +86,9 @@ class Run:
                 values = completed_algo(values)
             for k, v in values.items():
                 flat[f"{section}.{k}"] = _scale(v) if section == "task" else v
+        demos = self.config.get("demos")
+        if isinstance(demos, dict) and demos.get("path") and self.demos != "none":
+            flat[DEMO_FILE] = demos["path"]
         return {k: v if isinstance(v, str) else json.dumps(v, default=str) for k, v in flat.items()
                 if k not in IDENTITY}
 
@@ -104,7 +113,7 @@ def _scale(value):
 def label_variants(runs: list[Run]) -> None:
     """Set each run's variant: its values of the settings that differ between runs of its method.
 
-    Task settings are compared among the runs of one task; the others among the
+    Task settings and the demo file are compared among the runs of one task; the others among the
     method's runs on every task, so that a method keeps one label (one column of
     Table I) across tasks. An algo setting a run's config lacks (one written before
     the setting existed) counts at its default, what the run did; a task or reward
@@ -116,7 +125,7 @@ def label_variants(runs: list[Run]) -> None:
         values: dict[str, set[str]] = {}
         for run in members:
             for k, v in settings[id(run)].items():
-                if k.startswith("task.") == task_section:
+                if _per_task(k) == task_section:
                     values.setdefault(k, set()).add(v)
         return {k for k, vs in values.items() if len(vs) > 1}
 
