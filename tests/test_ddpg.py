@@ -413,6 +413,25 @@ def test_memory_state_round_trips_exactly():
     assert half.state_dict()["data"]["observation"].untyped_storage().nbytes() == 5 * 4  # not the 100 slots
 
 
+@pytest.mark.parametrize("prioritized", [False, True])
+def test_a_partly_filled_memory_with_demos_resumes_at_its_size(prioritized):
+    """The resumed memory wrote the demos when it was made: loading must not count them twice (a uniform
+    draw from 13 slots of 7 filled ones read empty slots, whose zeros made every loss non-finite)."""
+    def made():
+        return ReplayMemory(capacity=20, batch_size=64, demos=transitions([100, 101], True), prioritized=prioritized)
+
+    torch.manual_seed(3)
+    a = made()
+    a.extend(transitions(range(5), False))
+    state = a.state_dict()
+    b = made()
+    b.load_state_dict(state)
+    assert len(b) == len(a) == 7
+    sa, sb = a.sample(), b.sample()
+    assert torch.equal(sa["index"], sb["index"]) and int(sb["index"].max()) < 7
+    assert torch.equal(sa["observation"], sb["observation"])
+
+
 # ---------------------------------------------------------------- runs
 
 
@@ -493,9 +512,11 @@ def test_collection_and_learning_alternate_round_by_round(tmp_path):
 @pytest.mark.parametrize("algo,reward", [("ddpg", "shaped"), ("ddpgfd", "sparse")])
 def test_resume_equals_an_uninterrupted_run(tmp_path, algo, reward):
     """A run stopped after its iteration-2 checkpoint and resumed to 3 ends as one run straight to 3, the
-    fraction of a gradient step owed at the cut included (0.0173 per env step: 13.84 per iteration)."""
-    args = [f"algo={algo}", f"reward={reward}", *TINY, "checkpoint_every=1", "algo.noise=ou",
-            "algo.update_to_data=0.0173"]
+    fraction of a gradient step owed at the cut included (0.0173 per env step: 13.84 per iteration), with
+    a memory that never fills (the demos and 2400 transitions in 9000 slots): its size is logged too."""
+    tiny = [a for a in TINY if not a.startswith(("algo.buffer_size=", "algo.update_to_data="))]
+    args = [f"algo={algo}", f"reward={reward}", *tiny, "checkpoint_every=1", "algo.noise=ou",
+            "algo.update_to_data=0.0173", "algo.buffer_size=9000"]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     Experiment(composed(*args, "iterations=3"), whole).run()
     Experiment(composed(*args, "iterations=2"), cut).run()

@@ -159,6 +159,7 @@ class ReplayMemory:
 
     def load_state_dict(self, state: dict) -> None:
         n = state["size"]
+        self.buffer.empty()  # the demos written when this memory was made are in the state too: not twice
         if n:
             data = TensorDict(state["data"], batch_size=[n])
             self.buffer.storage.set(torch.arange(n), data)
