@@ -6,6 +6,7 @@ import logging
 import os
 import re
 import shlex
+import shutil
 import signal
 import subprocess
 import sys
@@ -531,6 +532,21 @@ def test_a_run_whose_config_file_is_unreadable_is_refused_by_name_on_resume(tmp_
         Experiment(composed(*base, "iterations=2", "resume=true"), tmp_path / "run")
     # Hydra's copy of the config is the refused command's own, no record of the run to restore from
     assert "its .hydra/config.yaml is this command's" in str(refused.value)
+
+
+def test_a_finished_run_whose_checkpoints_were_deleted_is_kept(tmp_path):
+    """Checkpoints removed to save space: running it again, or on to more iterations, would start afresh and
+    wipe its metrics; refused instead, and the same command with resume=true still returns its summary."""
+    run = tmp_path / "run"
+    summary = Experiment(composed("algo=npg", *TINY, "iterations=1"), run).run()
+    shutil.rmtree(run / "checkpoints")
+    kept = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    for args in (["iterations=1"], ["iterations=2", "resume=true"]):
+        with pytest.raises(RunRefused, match=re.escape(f"run folder {run} holds a finished run (its summary.json) "
+                                                       "and no checkpoint to continue it from")):
+            Experiment(composed("algo=npg", *TINY, *args), run)
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == kept
+    assert Experiment(composed("algo=npg", *TINY, "iterations=1", "resume=true"), run).run() == summary
 
 
 def test_resume_in_a_folder_without_checkpoints_says_it_starts_a_new_run(tmp_path, caplog):

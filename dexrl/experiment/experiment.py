@@ -180,6 +180,9 @@ class Experiment:
         self.finished = self._finished_summary() if cfg.resume else None
         if self.finished is not None:
             return  # nothing left to do: run() returns the saved summary
+        if resume_from is None and (self.run_dir / SUMMARY_FILE).exists():  # its checkpoints deleted, to save space
+            raise RunRefused(f"run folder {self.run_dir} holds a finished run (its {SUMMARY_FILE}) and no checkpoint "
+                             "to continue it from: choose another run folder, or remove this one to run it again")
         if cfg.resume and resume_from is None:  # a folder name that differs from the run's, say
             LOGGER.info("resume=true, but %s holds no checkpoint: starting a new run", self.run_dir)
         self._lock = claim_run_folder(self.run_dir)
