@@ -22,13 +22,27 @@ def write_atomically(path: Path, write: Callable[[IO], None], mode: str = "wb") 
     try:
         with open(fd, mode, **({} if "b" in mode else {"newline": ""})) as f:
             os.chmod(f.fileno(), 0o666 & ~_umask())  # as open() would make it (mkstemp's is 0600)
-            write(f)
+            _write_naming_failures(path, write, f)
             f.flush()
             os.fsync(f.fileno())  # on disk before the rename makes it the file: a power cut leaves the older one
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def _write_naming_failures(path: Path, write: Callable[[IO], None], f: IO) -> None:
+    """write(f), a failed write (a full disk) raised as an OSError that names path: torch.save's zip writer
+    turns the OSError into a RuntimeError ("unexpected pos ..."), which would read as a bug in dexrl."""
+    try:
+        write(f)
+    except RuntimeError as e:
+        failure = e.__context__
+        if not isinstance(failure, OSError):
+            raise
+        raise OSError(failure.errno, f"cannot write {path}: {failure.strerror or first_line(failure)}") from e
+    except OSError as e:
+        raise OSError(e.errno, f"cannot write {path}: {e.strerror or first_line(e)}") from e
 
 
 def _umask() -> int:

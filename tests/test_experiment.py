@@ -1,6 +1,8 @@
 """The training run end to end: configs compose, algorithms run, runs resume exactly."""
 
+import errno
 import fcntl
+import io
 import json
 import logging
 import os
@@ -460,6 +462,29 @@ def test_a_write_cut_short_leaves_the_old_file_whole(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         write_atomically(path, crash, mode="w")
     assert path.read_text() == '{"iterations": 1}' and [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+
+def test_a_full_disk_is_an_os_error_that_names_the_file_and_leaves_the_old_one(tmp_path):
+    """torch.save on a full disk raises RuntimeError("unexpected pos ..."), which would read as dexrl's bug."""
+    class Full(io.RawIOBase):  # the disk fills after 1000 bytes
+        written = 0
+
+        def writable(self):
+            return True
+
+        def write(self, b):
+            self.written += len(b)
+            if self.written > 1000:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return len(b)
+
+    path = tmp_path / "iter_000001.pt"
+    path.write_bytes(b"the old checkpoint")
+    for write in (lambda f: torch.save({"x": torch.zeros(10_000)}, Full()), lambda f: Full().write(b"x" * 2000)):
+        with pytest.raises(OSError, match=re.escape(f"cannot write {path}: No space left on device")) as failed:
+            write_atomically(path, write)
+        assert failed.value.errno == errno.ENOSPC
+        assert path.read_bytes() == b"the old checkpoint" and [p.name for p in tmp_path.iterdir()] == [path.name]
 
 
 def test_two_writers_of_one_file_each_leave_it_whole(tmp_path):
