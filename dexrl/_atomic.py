@@ -2,13 +2,16 @@
 for writing before the work that fills them."""
 
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import IO, Callable
 
 from ._errors import first_line
 
-__all__ = ["check_writable_folder", "write_atomically", "write_text_atomically"]
+__all__ = ["check_writable_folder", "remove_cut_off_writes", "write_atomically", "write_text_atomically"]
+
+TEMPORARY = re.compile(r".+\.[a-z0-9_]{8}\.tmp")  # write_atomically's temporary files: <name>.<mkstemp's 8>.tmp
 
 
 def write_atomically(path: Path, write: Callable[[IO], None], mode: str = "wb") -> Path:
@@ -29,6 +32,15 @@ def write_atomically(path: Path, write: Callable[[IO], None], mode: str = "wb") 
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def remove_cut_off_writes(folders) -> None:
+    """Remove the temporary files that writes cut off by SIGKILL left in folders: whole checkpoints' worth,
+    for DDPG's replay memory. Only for folders nothing else writes into now (a claimed run's)."""
+    for folder in folders:
+        for path in Path(folder).glob("*.tmp"):
+            if TEMPORARY.fullmatch(path.name) and path.is_file():
+                path.unlink(missing_ok=True)
 
 
 def _write_naming_failures(path: Path, write: Callable[[IO], None], f: IO) -> None:

@@ -487,6 +487,18 @@ def test_a_full_disk_is_an_os_error_that_names_the_file_and_leaves_the_old_one(t
         assert path.read_bytes() == b"the old checkpoint" and [p.name for p in tmp_path.iterdir()] == [path.name]
 
 
+def test_a_claimed_run_folder_loses_the_temporary_files_of_writes_a_crash_cut_off(tmp_path):
+    run = tmp_path / "run"
+    cut_off = [run / "config.json.k2_x9q0a.tmp", run / "checkpoints" / "iter_000003.pt.__9pbc1_.tmp",
+               run / "metrics" / "scalars" / "train" / "success_rate.csv.abc12345.tmp"]
+    kept = [run / "notes.tmp", run / "checkpoints" / "iter_000002.pt", run / "wandb" / "x.abcdefgh.tmp"]
+    for path in cut_off + kept:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(b"x")
+    claim_run_folder(run).close()
+    assert [p.exists() for p in cut_off + kept] == [False] * 3 + [True] * 3
+
+
 def test_two_writers_of_one_file_each_leave_it_whole(tmp_path):
     """A second writer of the same path while the first is mid-write (two dexrl-eval runs started in the same
     second share a folder): the file ends as the later rename's, whole, with the permissions open() gives."""

@@ -44,7 +44,7 @@ from ..config import (DemosConfig, ExperimentConfig, completed_algo, one_of, ref
 from ..evaluation import eval_num_envs, evaluate
 from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, SUMMARY_FILE, RunRefused, note_claimed,
                           checkpoint_iteration, latest_checkpoint)
-from .._atomic import write_atomically, write_text_atomically
+from .._atomic import remove_cut_off_writes, write_atomically, write_text_atomically
 from .checkpoint import load_checkpoint, save_checkpoint, unusable_checkpoint_fix
 from .run_log import RunLog
 from .stop import StopOnSignal
@@ -124,7 +124,8 @@ def claim_run_folder(run_dir: Path) -> IO:
 
     Two jobs of one sweep whose configs map to the same folder would otherwise both write
     there. The lock is the OS's (flock): it ends with the process, even on SIGKILL, so a
-    crashed run's folder is free for resume=true.
+    crashed run's folder is free for resume=true. A write that a crash cut off left a temporary file,
+    which goes now.
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     lock = open(run_dir / LOCK_FILE, "w")
@@ -132,6 +133,8 @@ def claim_run_folder(run_dir: Path) -> IO:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
             note_claimed(run_dir)
+            metrics = run_dir / "metrics"
+            remove_cut_off_writes([run_dir, run_dir / CHECKPOINT_DIR, *(p for p in metrics.rglob("*") if p.is_dir())])
             return lock
         except BlockingIOError:
             time.sleep(0.1)
