@@ -487,6 +487,27 @@ def test_a_full_disk_is_an_os_error_that_names_the_file_and_leaves_the_old_one(t
         assert path.read_bytes() == b"the old checkpoint" and [p.name for p in tmp_path.iterdir()] == [path.name]
 
 
+def test_the_metrics_are_on_disk_before_each_checkpoint(tmp_path, monkeypatch):
+    """A power cut after checkpoint k must leave the CSV rows up to k, which its resume keeps as written."""
+    import dexrl.experiment.experiment as experiment_module
+    import dexrl.experiment.run_log as run_log_module
+
+    events = []
+    real_fsync, real_save = os.fsync, experiment_module.save_checkpoint
+    monkeypatch.setattr(run_log_module.os, "fsync",
+                        lambda fd: events.append(os.readlink(f"/proc/self/fd/{fd}")) or real_fsync(fd))
+    monkeypatch.setattr(experiment_module, "save_checkpoint",
+                        lambda d, it, state: events.append(f"checkpoint {it}") or real_save(d, it, state))
+    run = tmp_path / "run"
+    Experiment(composed("algo=npg", *TINY, "iterations=2", "checkpoint_every=1"), run).run()
+    csvs = {str(p) for p in (run / "metrics" / "scalars").rglob("*.csv")}
+    marks = [i for i, e in enumerate(events) if e.startswith("checkpoint")]
+    assert [events[i] for i in marks] == ["checkpoint 0", "checkpoint 1", "checkpoint 2"]
+    synced = [{e for e in events[start:end] if e.endswith(".csv")} for start, end in zip([0, *marks], marks)]
+    assert synced[0] and synced[0] < csvs  # iteration 0 logs its evaluation only
+    assert synced[1] == synced[2] == csvs  # then every file, before each checkpoint
+
+
 def test_a_claimed_run_folder_loses_the_temporary_files_of_writes_a_crash_cut_off(tmp_path):
     run = tmp_path / "run"
     cut_off = [run / "config.json.k2_x9q0a.tmp", run / "checkpoints" / "iter_000003.pt.__9pbc1_.tmp",

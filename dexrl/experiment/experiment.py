@@ -331,6 +331,7 @@ class Experiment:
         return state["wandb_id"]
 
     def checkpoint(self) -> None:
+        self.log.sync()
         save_checkpoint(self.checkpoint_dir, self.iteration, self._state())
 
     # -- the loop --------------------------------------------------------------

@@ -1,4 +1,5 @@
-"""Metrics of a run: CSV (torchrl's CSVLogger) and an offline W&B run, both flushed as they go.
+"""Metrics of a run: CSV (torchrl's CSVLogger) and an offline W&B run, both flushed as they go, the CSVs
+also on disk (fsync) before each checkpoint.
 
 On resume, CSV rows written after the checkpoint being resumed are dropped, so
 the files read as if the run had never stopped. The W&B run continues under its
@@ -60,6 +61,13 @@ class RunLog:
             self.csv.log_scalar(name, float(value), step=step)
         if self.wandb is not None:
             self.wandb.experiment.log({k: float(v) for k, v in metrics.items()}, step=step)
+
+    def sync(self) -> None:
+        """The CSV rows so far on disk, not only flushed to the OS: before a checkpoint that a resume after a
+        power cut would continue from, so that none of the rows it counts as written is lost."""
+        for fd in self.csv.experiment.files.values():
+            fd.flush()
+            os.fsync(fd.fileno())
 
     def _discard_attempt(self) -> None:
         """Remove the CSV files and W&B runs an attempt left without a checkpoint: its work is redone from the
