@@ -23,11 +23,14 @@ def write_atomically(path: Path, write: Callable[[IO], None], mode: str = "wb") 
     fd, name = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.", suffix=".tmp")
     tmp = Path(name)
     try:
-        with open(fd, mode, **({} if "b" in mode else {"newline": ""})) as f:
-            os.chmod(f.fileno(), 0o666 & ~_umask())  # as open() would make it (mkstemp's is 0600)
-            _write_naming_failures(path, write, f)
-            f.flush()
-            os.fsync(f.fileno())  # on disk before the rename makes it the file: a power cut leaves the older one
+        try:
+            with open(fd, mode, **({} if "b" in mode else {"newline": ""})) as f:
+                os.chmod(f.fileno(), 0o666 & ~_umask())  # as open() would make it (mkstemp's is 0600)
+                write(f)
+                f.flush()
+                os.fsync(f.fileno())  # on disk before the rename makes it the file: a power cut leaves the older one
+        except (OSError, RuntimeError) as e:  # the write, or a flush of what it buffered (also on close)
+            raise _named_failure(path, e) from e
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -43,18 +46,14 @@ def remove_cut_off_writes(folders) -> None:
                 path.unlink(missing_ok=True)
 
 
-def _write_naming_failures(path: Path, write: Callable[[IO], None], f: IO) -> None:
-    """write(f), a failed write (a full disk) raised as an OSError that names path: torch.save's zip writer
-    turns the OSError into a RuntimeError ("unexpected pos ..."), which would read as a bug in dexrl."""
-    try:
-        write(f)
-    except RuntimeError as e:
-        failure = e.__context__
-        if not isinstance(failure, OSError):
-            raise
-        raise OSError(failure.errno, f"cannot write {path}: {failure.strerror or first_line(failure)}") from e
-    except OSError as e:
-        raise OSError(e.errno, f"cannot write {path}: {e.strerror or first_line(e)}") from e
+def _named_failure(path: Path, error: Exception) -> Exception:
+    """A failed write (a full disk) as an OSError that names path; another error as it is. torch.save's zip
+    writer turns the OSError into a RuntimeError ("unexpected pos ..."), which would read as dexrl's bug."""
+    failure = error.__context__ if isinstance(error, RuntimeError) else error
+    if not isinstance(failure, OSError):
+        return error
+    message = f"cannot write {path}: {failure.strerror or first_line(failure)}"
+    return OSError(message) if failure.errno is None else OSError(failure.errno, message)
 
 
 def _umask() -> int:

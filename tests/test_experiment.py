@@ -464,10 +464,17 @@ def test_a_write_cut_short_leaves_the_old_file_whole(tmp_path):
     assert path.read_text() == '{"iterations": 1}' and [p.name for p in tmp_path.iterdir()] == ["summary.json"]
 
 
-def test_a_full_disk_is_an_os_error_that_names_the_file_and_leaves_the_old_one(tmp_path):
-    """torch.save on a full disk raises RuntimeError("unexpected pos ..."), which would read as dexrl's bug."""
-    class Full(io.RawIOBase):  # the disk fills after 1000 bytes
-        written = 0
+def test_a_full_disk_is_an_os_error_that_names_the_file_and_leaves_the_old_one(tmp_path, monkeypatch):
+    """torch.save on a full disk raises RuntimeError("unexpected pos ..."), which would read as dexrl's bug; a
+    buffered text write fails only when flushed, on close. Both name the file, and the old one stays."""
+    import dexrl._atomic as atomic
+
+    class Full(io.RawIOBase):  # the temporary file, on a disk that fills after 1000 bytes
+        def __init__(self, fd):
+            self.fd, self.written = fd, 0
+
+        def fileno(self):
+            return self.fd
 
         def writable(self):
             return True
@@ -478,13 +485,31 @@ def test_a_full_disk_is_an_os_error_that_names_the_file_and_leaves_the_old_one(t
                 raise OSError(errno.ENOSPC, "No space left on device")
             return len(b)
 
+        def close(self):
+            super().close()
+            os.close(self.fd)
+
+    def full_open(fd, mode, **kwargs):
+        raw = io.BufferedWriter(Full(fd))
+        return raw if "b" in mode else io.TextIOWrapper(raw, **kwargs)
+
+    monkeypatch.setattr(atomic, "open", full_open, raising=False)
     path = tmp_path / "iter_000001.pt"
     path.write_bytes(b"the old checkpoint")
-    for write in (lambda f: torch.save({"x": torch.zeros(10_000)}, Full()), lambda f: Full().write(b"x" * 2000)):
+    for write, mode in ((lambda f: torch.save({"x": torch.zeros(10_000)}, f), "wb"),
+                        (lambda f: f.write("x" * 2000), "w")):
         with pytest.raises(OSError, match=re.escape(f"cannot write {path}: No space left on device")) as failed:
-            write_atomically(path, write)
+            write_atomically(path, write, mode)
         assert failed.value.errno == errno.ENOSPC
         assert path.read_bytes() == b"the old checkpoint" and [p.name for p in tmp_path.iterdir()] == [path.name]
+    monkeypatch.undo()
+
+    def refused(f):  # an OSError without an errno (h5py's)
+        raise OSError("Unable to create file")
+
+    with pytest.raises(OSError) as failed:
+        write_atomically(path, refused)
+    assert str(failed.value) == f"cannot write {path}: Unable to create file"
 
 
 def test_the_metrics_are_on_disk_before_each_checkpoint(tmp_path, monkeypatch):
