@@ -375,6 +375,12 @@ def test_a_curve_over_fewer_seeds_is_dashed_and_its_legend_says_so(tmp_path):
     assert "2 seeds (dashed: fewer)" in fig.axes[-1].get_legend().get_texts()[0].get_text()
     alike = band(runs[:1], "train/success_rate")  # one seed: its whole curve is over all the seeds there are
     assert not alike.partial.any() and alike.label() == "1 seed"
+    # a seed that logged nan (a metric with no episode to average) reached the point all the same
+    gaps = [read_run(write_run(tmp_path / "nan", "door", "npg", "shaped", k, train=[0.1, v, 0.3], steps=[1, 2, 3]))
+            for k, v in enumerate((float("nan"), 0.2))]
+    for axis in ("iterations", "env_steps"):
+        b = band(gaps, "train/success_rate", axis)
+        assert b.count.tolist() == [2, 2, 2] and not b.partial.any() and b.label() == "2 seeds", axis
 
 
 def test_curves_of_two_methods_with_one_label_are_both_kept(tmp_path):

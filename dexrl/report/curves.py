@@ -17,12 +17,13 @@ class Band:
     high: np.ndarray
     seeds: int  # runs that logged the curve
     running: int  # of those, runs still in progress (no summary.json yet)
-    count: np.ndarray  # at each point, the seeds with a value there: fewer where some ended, or had not begun
+    count: np.ndarray  # at each point, the seeds that reached it (logged it, or span it in env steps)
+    reaching: int  # the seeds with points on this axis: count's most
 
     @property
     def partial(self) -> np.ndarray:
         """The points over fewer than all the seeds: the mean of a seed that ran on is no mean of the method."""
-        return self.count < self.seeds
+        return (self.count > 0) & (self.count < self.reaching)
 
     def label(self) -> str:
         notes = [f"{self.running} running"] * bool(self.running) + ["dashed: fewer"] * bool(self.partial.any())
@@ -53,15 +54,17 @@ def band(runs: list[Run], curve: str, x: str = "iterations") -> Optional[Band]:
         return None
     grid = np.unique(np.concatenate([xs for xs, _ in series]))
     stacked = np.full((len(series), len(grid)), np.nan)
+    count = np.zeros(len(grid), int)
     for row, (xs, ys) in zip(stacked, series):
         inside = (grid >= xs[0]) & (grid <= xs[-1])
         if x == "iterations":  # only the iterations a seed logged
             inside &= np.isin(grid, xs)
         row[inside] = np.interp(grid[inside], xs, ys)
+        count += inside
     with warnings.catch_warnings():  # a point no seed has a number for (each logged nan) stays nan: a gap
         warnings.simplefilter("ignore", RuntimeWarning)
         return Band(grid, np.nanmean(stacked, 0), np.nanmin(stacked, 0), np.nanmax(stacked, 0), logged, running,
-                    (~np.isnan(stacked)).sum(0))
+                    count, len(series))
 
 
 def bands_by_task(runs: list[Run], curve: str, x: str) -> dict[str, dict[tuple, Band]]:
