@@ -632,11 +632,15 @@ def test_a_finished_run_whose_checkpoints_were_deleted_is_kept(tmp_path):
     assert Experiment(composed("algo=npg", *TINY, "iterations=1", "resume=true"), run).run() == summary
 
 
-def test_resume_in_a_folder_without_checkpoints_says_it_starts_a_new_run(tmp_path, caplog):
-    """A folder name that differs from the run's (an override left out): resume=true starts afresh, and says so."""
+def test_resume_in_a_folder_without_checkpoints_says_it_starts_again(tmp_path, caplog):
+    """A run cut off before its first checkpoint: resume=true starts it again, and says so; in a new folder
+    (a sweep's jobs run with resume=true) there is nothing to say."""
     with caplog.at_level(logging.INFO, logger="dexrl"):
-        Experiment(composed("algo=npg", *TINY, "iterations=1", "resume=true"), tmp_path / "other")
-    assert f"resume=true, but {tmp_path / 'other'} holds no checkpoint: starting a new run" in caplog.text
+        Experiment(composed("algo=npg", *TINY, "iterations=1", "resume=true"), tmp_path / "new")
+    assert "holds no checkpoint" not in caplog.text
+    with caplog.at_level(logging.INFO, logger="dexrl"):
+        Experiment(composed("algo=npg", *TINY, "iterations=1", "resume=true"), tmp_path / "new")
+    assert f"resume=true, but {tmp_path / 'new'} holds no checkpoint: starting the run again" in caplog.text
 
 
 @needs_shared

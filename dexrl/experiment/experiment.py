@@ -184,10 +184,12 @@ class Experiment:
         if self.finished is not None:
             return  # nothing left to do: run() returns the saved summary
         if resume_from is None and (self.run_dir / SUMMARY_FILE).exists():  # its checkpoints deleted, to save space
+            moved = f" (its demos are found at {cfg.demos.path} now: give the run's own path)" if self._moved else ""
             raise RunRefused(f"run folder {self.run_dir} holds a finished run (its {SUMMARY_FILE}) and no checkpoint "
-                             "to continue it from: choose another run folder, or remove this one to run it again")
-        if cfg.resume and resume_from is None:  # a folder name that differs from the run's, say
-            LOGGER.info("resume=true, but %s holds no checkpoint: starting a new run", self.run_dir)
+                             f"to continue it from{moved}: choose another run folder, or remove this one to run it "
+                             "again")
+        if cfg.resume and resume_from is None and (self.run_dir / CONFIG_FILE).exists():  # cut off before its
+            LOGGER.info("resume=true, but %s holds no checkpoint: starting the run again", self.run_dir)  # first
         self._lock = claim_run_folder(self.run_dir)
         if resume_from is None:  # a run in progress from here on (dexrl-report), until its setup fails
             self._write_config()
