@@ -15,6 +15,8 @@ LOCK_FILE = "run.lock"  # locked (flock) by the process that trains the run
 FAILURE_FILE = "error.txt"  # a failed sweep job's error
 POLICY_FILE = "policy.pt"  # the policy at the end of the run
 CHECKPOINT_DIR = "checkpoints"  # iter_<iteration>.pt, the newest few
+METRICS_DIR = "metrics"  # scalars/<name>.csv, torchrl's CSVLogger's
+WANDB_DIR = "wandb"  # offline-run-* folders, one per attempt
 
 
 class RunRefused(ValueError):

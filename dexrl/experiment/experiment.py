@@ -42,8 +42,8 @@ from ..envs import REWARDS, TASKS, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, one_of, refuse_bad_values, saved_demos_name,
                       seed_check, thread_checks)
 from ..evaluation import eval_num_envs, evaluate
-from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, POLICY_FILE, SUMMARY_FILE, RunRefused, note_claimed,
-                          checkpoint_iteration, latest_checkpoint)
+from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, METRICS_DIR, POLICY_FILE, SUMMARY_FILE, RunRefused,
+                          checkpoint_iteration, latest_checkpoint, note_claimed)
 from .._atomic import remove_cut_off_writes, write_atomically, write_text_atomically
 from .checkpoint import load_checkpoint, save_checkpoint, unusable_checkpoint_fix
 from .run_log import RunLog
@@ -133,7 +133,7 @@ def claim_run_folder(run_dir: Path) -> IO:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
             note_claimed(run_dir)
-            metrics = run_dir / "metrics"
+            metrics = run_dir / METRICS_DIR
             remove_cut_off_writes([run_dir, run_dir / CHECKPOINT_DIR, *(p for p in metrics.rglob("*") if p.is_dir())])
             return lock
         except BlockingIOError:

@@ -18,11 +18,9 @@ from typing import Optional
 
 from torchrl.record.loggers.csv import CSVLogger
 
-from ..run_folder import scalar_lines
+from ..run_folder import METRICS_DIR, WANDB_DIR, scalar_lines
 from .._atomic import write_atomically
 
-
-WANDB_DIR = "wandb"
 
 
 class RunLog:
@@ -31,7 +29,7 @@ class RunLog:
     def __init__(self, run_dir: Path, use_wandb: bool, config: dict, wandb_id: Optional[str] = None,
                  resumed_at: Optional[int] = None):
         self.run_dir = run_dir
-        self.csv = CSVLogger(exp_name="metrics", log_dir=str(run_dir))
+        self.csv = CSVLogger(exp_name=METRICS_DIR, log_dir=str(run_dir))
         if resumed_at is None:
             self._discard_attempt()
         else:

@@ -7,11 +7,11 @@ import yaml
 from .._errors import first_line
 from .evaluations import EPISODES, Evaluation, read_evaluation
 from .grid import GRID_CSV
-from ..run_folder import CHECKPOINT_DIR, CONFIG_FILE, FAILURE_FILE, SUMMARY_FILE
+from ..run_folder import CHECKPOINT_DIR, CONFIG_FILE, FAILURE_FILE, METRICS_DIR, SUMMARY_FILE, WANDB_DIR
 from .runs import Run, Skipped, flag_repeated_seeds, label_variants, read_run
 
 RUN_FILES = (CONFIG_FILE, SUMMARY_FILE, FAILURE_FILE)
-OWN_FOLDERS = {CHECKPOINT_DIR, "metrics", "wandb"}  # what a run writes inside its folder: nothing else to find
+OWN_FOLDERS = {CHECKPOINT_DIR, METRICS_DIR, WANDB_DIR}  # what a run writes inside its folder: nothing else to find
 
 
 def _kind(path: Path) -> str:

@@ -22,7 +22,7 @@ import yaml
 
 from .._errors import first_line
 from ..config import algo_run_settings, completed_algo, recorded_demos_name
-from ..run_folder import CHECKPOINT_DIR, CONFIG_FILE, FAILURE_FILE, LOCK_FILE, SUMMARY_FILE
+from ..run_folder import CHECKPOINT_DIR, CONFIG_FILE, FAILURE_FILE, LOCK_FILE, METRICS_DIR, SUMMARY_FILE
 from .scalars import read_scalars
 
 CURVES = ("train/success_rate", "train/return", "eval/success_rate", "eval/return")
@@ -263,7 +263,7 @@ def read_run(path: Path) -> Union[Run, Skipped]:
     if summary is None and not files:
         return Skipped(path, "never started: no config.json, metrics or checkpoints (refused at start, or stopped "
                              "before its first checkpoint: run it again)")
-    scalars = path / "metrics" / "scalars"
+    scalars = path / METRICS_DIR / "scalars"
     if config is None:
         warnings = [f"config: {why}"]
     else:  # read from .hydra/config.yaml, which Hydra writes again for every job that uses the folder
