@@ -104,7 +104,12 @@ def run_grid(cfg: EvalConfig, out_dir: Path, policy: EvalPolicy | None = None) -
     masses, sizes = _grid_axes(cfg)
     cells = robustness_grid(cfg.task.name, actor, masses, sizes, cfg.episodes, seed=cfg.seed, reward=cfg.reward.type,
                             threads=cfg.threads, num_envs=cfg.num_envs, stochastic=cfg.stochastic)
-    write_grid(cells, out_dir, title=f"{cfg.task.name}: {Path(cfg.policy).name}, {cfg.episodes} episodes per cell")
+    actions = "sampled actions" if cfg.stochastic else "mean action"
+    evaluated = {"task": cfg.task.name, "policy": cfg.policy, "reward": cfg.reward.type, "seed": cfg.seed,
+                 "actions": actions}
+    write_grid(cells, out_dir, evaluated=evaluated,
+               title=f"{cfg.task.name}: {Path(cfg.policy).name}\n{actions}, seed {cfg.seed}, "
+                     f"{cfg.episodes} episodes per cell")
     return cells
 
 

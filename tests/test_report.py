@@ -98,7 +98,8 @@ def sweep(tmp_path_factory) -> Path:
     evaluation = root / "eval" / "relocate"
     write_grid([{"mass_scale": m, "size_scale": s, "success_rate": v, "mean_return": 1.0, "episodes": 10}
                 for (m, s), v in zip([(0.5, 0.8), (0.5, 1.2), (1.5, 0.8), (1.5, 1.2)], [1.0, 0.9, 0.4, 0.1])],
-               evaluation, "relocate")
+               evaluation, "relocate", {"task": "relocate", "policy": "relocate.pt", "reward": "sparse", "seed": 0,
+                                        "actions": "mean action"})
     (evaluation / "video_0.mp4").write_bytes(b"not really a video")
     return root
 

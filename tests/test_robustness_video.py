@@ -70,7 +70,11 @@ def test_robustness_grid_writes_csv_and_heatmap(relocate_eval):
     p, out = relocate_eval
     assert p.returncode == 0, p.stderr
     with open(out / "robustness.csv", newline="") as f:
-        cells = {(float(r["mass_scale"]), float(r["size_scale"])): float(r["success_rate"]) for r in csv.DictReader(f)}
+        rows = list(csv.DictReader(f))
+    cells = {(float(r["mass_scale"]), float(r["size_scale"])): float(r["success_rate"]) for r in rows}
+    # each row names what was scored, so the CSV still says it once copied out of its run folder
+    assert {(r["task"], r["policy"], r["reward"], r["seed"], r["actions"]) for r in rows} == {
+        ("relocate", str(expert("relocate")), "shaped", "0", "mean action")}
     # the expert holds a ten times heavier ball, but cannot grasp one of half the size
     assert cells == {(1.0, 0.5): 0.0, (1.0, 1.0): 1.0, (10.0, 0.5): 0.0, (10.0, 1.0): 1.0}
     lines = p.stdout.strip().splitlines()

@@ -11,15 +11,17 @@ from .figures import heatmap
 GRID_CSV = "robustness.csv"
 GRID_PNG = "robustness.png"
 COLUMNS = ("mass_scale", "size_scale", "success_rate", "mean_return", "episodes")
+EVALUATED = ("task", "policy", "reward", "seed", "actions")  # the same in every row: what was scored
 
 
-def write_grid(cells: list[dict], out_dir: Path, title: str) -> tuple[Path, Path]:
-    """robustness.csv and robustness.png in out_dir from cells with the COLUMNS keys."""
+def write_grid(cells: list[dict], out_dir: Path, title: str, evaluated: dict) -> tuple[Path, Path]:
+    """robustness.csv and robustness.png in out_dir from cells with the COLUMNS keys; each row also names what
+    was evaluated (the EVALUATED keys), so that the CSV says what it holds once copied out of its run folder."""
     out_dir.mkdir(parents=True, exist_ok=True)
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, COLUMNS, extrasaction="ignore", lineterminator="\n")
+    writer = csv.DictWriter(buffer, COLUMNS + EVALUATED, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
-    writer.writerows(cells)
+    writer.writerows({**cell, **evaluated} for cell in cells)
     write_text_atomically(out_dir / GRID_CSV, buffer.getvalue())
     return out_dir / GRID_CSV, heatmap(cells, out_dir / GRID_PNG, title)
 
