@@ -29,6 +29,7 @@ from dexrl.algorithms import AGENTS
 from dexrl.cli._hydra import CONF_DIR, register_configs, typed_config
 from dexrl.collectors.episodes import EpisodeStats
 from dexrl.config import ALGO_CONFIGS, recorded_demos_name
+from dexrl.demos import demos_fingerprint, load_demos
 from dexrl.experiment import Experiment, ExperimentConfig
 from dexrl.experiment.checkpoint import load_checkpoint
 from dexrl.experiment.experiment import RunRefused, claim_run_folder, first_iteration_reaching, validate
@@ -274,6 +275,9 @@ def test_each_algorithm_runs_end_to_end(tmp_path, algo):
     assert summary["env_steps"] == (2 * 4 * 200 if algo != "bc" else 0)
     assert summary["versions"]["mujoco"] == mujoco.__version__ and summary["versions"]["torch"] == torch.__version__
     assert set(summary["versions"]) == {"mujoco", "torch", "torchrl", "tensordict", "numpy"}
+    # which demos it learnt from, by content: the same digest as the file's demos give, none without demos
+    demos = load_demos(DOOR_DEMOS, "door")
+    assert summary["demos_sha256"] == (None if algo == "npg" else demos_fingerprint(demos))
     assert (run / "policy.pt").is_file() and list((run / "checkpoints").glob("iter_*.pt"))
     final, latest = load_policy(run / "policy.pt"), load_policy(latest_checkpoint(run / "checkpoints"))
     assert all(torch.equal(a, b) for a, b in zip(final.state_dict().values(), latest.state_dict().values()))
@@ -564,7 +568,7 @@ def test_two_writers_of_one_file_each_leave_it_whole(tmp_path):
 
 @needs_shared
 def test_a_run_whose_demo_file_was_made_again_is_refused_on_resume_and_goes_on_with_its_own_anywhere(tmp_path):
-    from dexrl.demos import load_demos, save_demos
+    from dexrl.demos import save_demos
 
     demos, path, run = load_demos(DOOR_DEMOS, "door"), tmp_path / "door-demos.hdf5", tmp_path / "run"
     save_demos(path, demos[:5], "door")

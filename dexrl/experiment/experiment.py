@@ -448,7 +448,7 @@ class Experiment:
                 "eval/success_rate"),
             "final_success_rate": last_eval, "env_steps": self.env_steps, "wall_time_s": self.wall_time,
             "trajectories_per_iter": self.cfg.trajectories_per_iter, "horizon": TASKS[self.cfg.task.name].horizon,
-            "versions": package_versions(),
+            "demos_sha256": self.demos_sha256, "versions": package_versions(),
         }
         write_atomically(self.run_dir / POLICY_FILE, lambda f: torch.save(self.agent.policy_record(), f))
         write_text_atomically(self.run_dir / SUMMARY_FILE, json.dumps(summary, indent=1))
