@@ -32,8 +32,13 @@ _claimed: set[Path] = set()  # the run folders this process has claimed to train
 
 
 def note_claimed(run_dir: Path) -> None:
-    """A run trains in run_dir from now on: an earlier attempt's error.txt no longer says what it holds."""
+    """A run of this process holds run_dir from now on: its errors are that run's (see claimed_here)."""
     _claimed.add(Path(run_dir).resolve())
+
+
+def note_training(run_dir: Path) -> None:
+    """The run in run_dir is set up and trains: an earlier attempt's error.txt no longer says what it holds
+    (a resume refused while setting up leaves it, since the folder's run is then as it was)."""
     (Path(run_dir) / FAILURE_FILE).unlink(missing_ok=True)
 
 

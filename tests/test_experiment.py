@@ -537,15 +537,17 @@ def test_the_metrics_are_on_disk_before_each_checkpoint(tmp_path, monkeypatch):
     assert synced[1] == synced[2] == csvs  # then every file, before each checkpoint
 
 
-def test_a_claimed_run_folder_loses_the_temporary_files_of_writes_a_crash_cut_off(tmp_path):
+def test_a_run_set_up_in_a_folder_removes_the_temporary_files_of_writes_a_crash_cut_off(tmp_path):
     run = tmp_path / "run"
     cut_off = [run / "config.json.k2_x9q0a.tmp", run / "checkpoints" / "iter_000003.pt.__9pbc1_.tmp",
                run / "metrics" / "scalars" / "train" / "success_rate.csv.abc12345.tmp"]
-    kept = [run / "notes.tmp", run / "checkpoints" / "iter_000002.pt", run / "wandb" / "x.abcdefgh.tmp"]
+    kept = [run / "notes.tmp", run / "checkpoints" / "iter_backup.pt", run / "wandb" / "x.abcdefgh.tmp"]
     for path in cut_off + kept:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(b"x")
-    claim_run_folder(run).close()
+    claim_run_folder(run).close()  # claimed, not set up yet: a refused resume leaves the files as they were
+    assert all(p.exists() for p in cut_off + kept)
+    Experiment(composed("algo=npg", "algo.bc_epochs=0", "iterations=1", *TINY), run)  # set up: a run trains there
     assert [p.exists() for p in cut_off + kept] == [False] * 3 + [True] * 3
 
 
@@ -575,18 +577,27 @@ def test_a_run_whose_demo_file_was_made_again_is_refused_on_resume_and_goes_on_w
     args = ["algo=dapg", "checkpoint_every=1", *TINY, f"demos.path={path}"]
     Experiment(composed(*args, "iterations=1"), run).run()
     save_demos(path, demos[:4], "door")  # the same file name, other demos
+    earlier = [run / "error.txt", run / "checkpoints" / "iter_000002.pt.k2_x9q0a.tmp"]  # a failure, a cut-off write
+    for leftover in earlier:
+        leftover.write_text("an earlier attempt's")
     with pytest.raises(RunRefused, match=re.escape(f"resume=true in {run}, but the demos in {path} are not those "
                                                    "the run trained on (their observations, actions, rewards or "
                                                    "initial states differ: SHA-256 ")):
         Experiment(composed(*args, "iterations=2", "resume=true"), run)
     assert latest_checkpoint(run / "checkpoints").name == "iter_000001.pt"  # nothing done, nothing lost
+    assert all(leftover.exists() for leftover in earlier)  # the folder's run is as it was: not its to clear
     save_demos(path, demos[:5], "door")  # written again with its own demos: their contents are what counts
     assert Experiment(composed(*args, "iterations=2", "resume=true"), run).run()["iterations"] == 2
+    assert not any(leftover.exists() for leftover in earlier)  # the run that trained there cleared them
     moved = tmp_path / "elsewhere" / "door.hdf5"  # the same demos in another place (a cluster's data folder)
     moved.parent.mkdir()
     path.rename(moved)
     again = Experiment(composed(*args, "iterations=3", "resume=true", f"demos.path={moved}"), run).run()
     assert again["iterations"] == 3 and json.loads((run / "config.json").read_text())["demos"]["path"] == str(moved)
+    save_demos(moved, demos[:4], "door")  # made again where the finished run's config points
+    with pytest.raises(RunRefused, match="are not those the run trained on"):  # a sweep must not count it done
+        Experiment(composed(*args, "iterations=3", "resume=true", f"demos.path={moved}"), run)
+    save_demos(moved, demos[:5], "door")
     other = save_demos(tmp_path / "other.hdf5", demos[:4], "door")
     with pytest.raises(RunRefused, match="are not those the run trained on"):  # finished, but not on these
         Experiment(composed(*args, "iterations=3", "resume=true", f"demos.path={other}"), run).run()

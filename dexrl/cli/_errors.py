@@ -49,8 +49,8 @@ def friendly_errors(prog: str):
     raised instead, so that Hydra marks that job failed and runs the others;
     a RunRefused, or any error before the job's run claims a folder that holds
     a run, leaves the folder as it was (no error.txt, or the earlier failure
-    of the run in it), since that run is not this error's. (A run that claims
-    a folder, in a sweep or not, clears its error.txt: run_folder.note_claimed.)
+    of the run in it), since that run is not this error's. (A run that sets up
+    in a folder, in a sweep or not, clears its error.txt: run_folder.note_training.)
     """
 
     def wrap(fn):

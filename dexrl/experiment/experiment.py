@@ -43,7 +43,8 @@ from ..config import (DemosConfig, ExperimentConfig, completed_algo, one_of, ref
                       seed_check, thread_checks)
 from ..evaluation import eval_num_envs, evaluate
 from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, METRICS_DIR, POLICY_FILE, SUMMARY_FILE, RunRefused,
-                          checkpoint_iteration, latest_checkpoint, note_claimed)
+                          checkpoint_iteration, latest_checkpoint, note_claimed,
+                          note_training)
 from .._atomic import remove_cut_off_writes, write_atomically, write_text_atomically
 from .checkpoint import load_checkpoint, save_checkpoint, unusable_checkpoint_fix
 from .run_log import RunLog
@@ -124,8 +125,7 @@ def claim_run_folder(run_dir: Path) -> IO:
 
     Two jobs of one sweep whose configs map to the same folder would otherwise both write
     there. The lock is the OS's (flock): it ends with the process, even on SIGKILL, so a
-    crashed run's folder is free for resume=true. A write that a crash cut off left a temporary file,
-    which goes now.
+    crashed run's folder is free for resume=true.
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     lock = open(run_dir / LOCK_FILE, "w")
@@ -133,8 +133,6 @@ def claim_run_folder(run_dir: Path) -> IO:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
             note_claimed(run_dir)
-            metrics = run_dir / METRICS_DIR
-            remove_cut_off_writes([run_dir, run_dir / CHECKPOINT_DIR, *(p for p in metrics.rglob("*") if p.is_dir())])
             return lock
         except BlockingIOError:
             time.sleep(0.1)
@@ -203,6 +201,14 @@ class Experiment:
                 self.log.close(failed=True)
             self._lock.close()
             raise
+        self._take_over()
+
+    def _take_over(self) -> None:
+        """Set up, the run trains in its folder: the leftovers of an attempt that failed (its error.txt) or that
+        a crash cut off mid-write (temporary files) go; a resume refused while setting up left them as they were."""
+        note_training(self.run_dir)
+        metrics = self.run_dir / METRICS_DIR
+        remove_cut_off_writes([self.run_dir, self.checkpoint_dir, *(p for p in metrics.rglob("*") if p.is_dir())])
 
     def _build(self, resume_from: Optional[Path]) -> None:
         cfg = self.cfg
@@ -281,7 +287,12 @@ class Experiment:
             return None
         if self._check_same_run().get("iterations") != self.cfg.iterations:
             return None  # resumed for another length since that end, and cut off: the folder's run has not ended
-        return None if self._moved else summary
+        if self._moved:
+            return None
+        trained_on = summary.get("demos_sha256")  # None: no demos, or a summary from before 2026-12-22
+        if trained_on is not None:  # a file made again under the run's path: a sweep must not count the run as done
+            self._refuse_other_demos(demos_fingerprint(self._load_demos()), trained_on)
+        return summary
 
     def _load_demos(self) -> Optional[list[dict]]:
         cfg = self.cfg
@@ -306,17 +317,21 @@ class Experiment:
             "demos_sha256": self.demos_sha256,
         }
 
+    def _refuse_other_demos(self, given: str, trained_on: str) -> None:
+        if given != trained_on:
+            raise RunRefused(f"resume=true in {self.run_dir}, but the demos in {self.cfg.demos.path} are not those "
+                             "the run trained on (their observations, actions, rewards or initial states differ: "
+                             f"SHA-256 {given[:12]}..., the run's {trained_on[:12]}...): give it the "
+                             "demos it trained on, or start a new run in another folder")
+
     def _restore(self, path: Path, state: dict) -> Optional[str]:
         trained_on = state.get("demos_sha256")  # None: no demos, or a checkpoint from before 2026-12-21
         if trained_on is None and self._moved:  # no record of the contents: the demos must not have moved
             raise RunRefused(f"resume=true in {self.run_dir}, but the config differs from the saved one in: "
                              f"{', '.join(self._moved)} (a checkpoint from before dexrl recorded the demos' "
                              "contents: give the path the run started with)")
-        if trained_on is not None and trained_on != self.demos_sha256:
-            raise RunRefused(f"resume=true in {self.run_dir}, but the demos in {self.cfg.demos.path} are not those "
-                             "the run trained on (their observations, actions, rewards or initial states differ: "
-                             f"SHA-256 {self.demos_sha256[:12]}..., the run's {trained_on[:12]}...): give it the "
-                             "demos it trained on, or start a new run in another folder")
+        if trained_on is not None:
+            self._refuse_other_demos(self.demos_sha256, trained_on)
         self.iteration, self.env_steps, self.wall_time = state["iteration"], state["env_steps"], state["wall_time"]
         self.history, self.started = state["history"], state["started"]
         try:
