@@ -434,6 +434,21 @@ def test_runs_on_two_demo_files_of_one_name_are_separate_methods(tmp_path):
     assert "| 42 |" in table and "| 56 |" in table and "49" not in table
 
 
+def test_runs_on_demos_made_again_under_one_path_are_separate_methods(tmp_path):
+    """A demo file made again between runs: the finished runs' summaries record the demos' digests, which tell
+    them apart; runs on the same contents, and one whose summary predates the digest, stay one method."""
+    digests = {0: "a" * 64, 1: "a" * 64, 2: "b" * 64, 3: None}
+    for seed, digest in digests.items():
+        run = write_run(tmp_path, "hammer", "dapg", "sparse", seed, n=40 + seed, train=[0.1], demos="expert")
+        summary = json.loads((run / "summary.json").read_text())
+        (run / "summary.json").write_text(json.dumps({**summary, "demos_sha256": digest}))
+    report = write_report([tmp_path], tmp_path / "out")
+    assert sorted((r.seed, r.variant) for r in report.runs) == [
+        (0, "demos.sha256=aaaaaaaaaaaa"), (1, "demos.sha256=aaaaaaaaaaaa"), (2, "demos.sha256=bbbbbbbbbbbb"), (3, "")]
+    rows = {r["variant"]: r["n_per_seed"] for r in csv.DictReader(open(tmp_path / "out" / "table1.csv"))}
+    assert rows == {"demos.sha256=aaaaaaaaaaaa": "0:40.0 1:41.0", "demos.sha256=bbbbbbbbbbbb": "2:42.0", "": "3:43.0"}
+
+
 def test_ddpg_runs_that_learn_after_rounds_of_other_sizes_are_separate_methods(tmp_path):
     """An off-policy agent learns after each round of num_envs episodes, so num_envs tells DDPG runs apart
     (0 is trajectories_per_iter); an on-policy run samples the same episodes' count in any rounds."""

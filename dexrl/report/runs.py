@@ -32,11 +32,12 @@ VARIANT_SECTIONS = ("task", "algo", "reward")  # a run's settings whose differen
 CONFIG_SECTIONS = (*VARIANT_SECTIONS, "demos")  # mappings in every config dexrl writes
 IDENTITY = ("task.name", "algo.name", "reward.type")  # already in the key
 DEMO_FILE = "demos.path"  # two files of one demos.name (expert demos made two ways) are two methods
+DEMO_CONTENTS = "demos.sha256"  # a file made again under one path: its runs before and after are two methods
 
 
 def _per_task(setting: str) -> bool:
-    """A setting compared among the runs of one task: the task's own, and the demo file, which is the task's."""
-    return setting.startswith("task.") or setting == DEMO_FILE
+    """A setting compared among the runs of one task: the task's own, and the demos, which are the task's."""
+    return setting.startswith("task.") or setting in (DEMO_FILE, DEMO_CONTENTS)
 
 
 @dataclass
@@ -89,6 +90,9 @@ class Run:
         demos = self.config.get("demos")
         if isinstance(demos, dict) and demos.get("path") and self.demos != "none":
             flat[DEMO_FILE] = demos["path"]
+        contents = (self.summary or {}).get("demos_sha256")  # a finished run's (summaries since 2026-12-22)
+        if isinstance(contents, str):
+            flat[DEMO_CONTENTS] = contents[:12]
         return {k: v if isinstance(v, str) else json.dumps(v, default=str) for k, v in flat.items()
                 if k not in IDENTITY}
 
