@@ -63,8 +63,10 @@ def test_replaying_the_human_door_demos_matches_their_returns(tmp_path):
     assert lines[-1] == "median_ratio=1.0000"  # the README's number (the issue asks for within 3 % of 1)
     demo11 = lines[1 + 11].split()
     assert float(demo11[1]) == pytest.approx(1476.2, abs=0.1) and float(demo11[2]) == pytest.approx(1476.4, abs=0.5)
-    # ALGORITHMS.md: only 6 of the 25 human door demos meet the success criterion
-    assert sum(line.split()[-1] == "True" for line in lines[1:-1]) == 6
+    # ALGORITHMS.md: only 6 of the 25 human door demos meet the success criterion; they run 223-300 steps, and
+    # only 2 meet it within the 200 an episode of the env lasts
+    assert lines[0].split()[-2:] == ["success", "in_200"]
+    assert [sum(line.split()[k] == "True" for line in lines[1:-1]) for k in (-2, -1)] == [6, 2]
 
 
 @needs_shared

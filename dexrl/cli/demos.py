@@ -2,7 +2,8 @@
 
   dexrl-demos replay task=door path=SOURCE [skip=0] [threads=0] [task.mass_scale=1] [task.size_scale=1]
       replay each demo's actions from its recorded initial state; print recorded
-      return, replayed return and their ratio per demo, then the median ratio as
+      return, replayed return and their ratio per demo, its goal steps and success
+      (over the whole demo, and in_<horizon>: within an episode's steps), then the median ratio as
       the last line (skip: leading steps left out of both returns; the scales: the
       object's, as in training). SOURCE: a
       hand_dapg pickle, a dexrl or Minari HDF5 file, or a Minari dataset id
@@ -33,6 +34,7 @@ from ..config import GenerateConfig, ReplayConfig, refuse_bad_values, thread_che
 from ..demos import load_demos
 from ..demos.generate import generate_file
 from ..demos.replay import replay_demos
+from ..envs import TASKS
 from ._hydra import CONF_DIR, friendly_errors, register_configs, typed_config
 
 
@@ -45,9 +47,11 @@ def _replay(cfg) -> None:
     demos = load_demos(config.path, config.task.name, config.task.mass_scale, config.task.size_scale)
     result = replay_demos(config.task.name, demos, skip=config.skip, source=config.path, threads=config.threads,
                           mass_scale=config.task.mass_scale, size_scale=config.task.size_scale)
-    print(f"{'demo':>4} {'recorded':>10} {'replayed':>10} {'ratio':>7} {'goal_steps':>10} {'success':>7}")
+    horizon = f"in_{TASKS[config.task.name].horizon}"  # success within the episode an env would have run
+    print(f"{'demo':>4} {'recorded':>10} {'replayed':>10} {'ratio':>7} {'goal_steps':>10} {'success':>7} {horizon:>7}")
     for i, (rec, rep, ratio) in enumerate(zip(result.recorded, result.replayed, result.ratios)):
-        print(f"{i:>4} {rec:>10.1f} {rep:>10.1f} {ratio:>7.4f} {result.goal_steps[i]:>10} {result.success[i]!s:>7}")
+        print(f"{i:>4} {rec:>10.1f} {rep:>10.1f} {ratio:>7.4f} {result.goal_steps[i]:>10} {result.success[i]!s:>7} "
+              f"{result.horizon_success[i]!s:>7}")
     print(f"median_ratio={result.median_ratio:.4f}")
 
 

@@ -19,8 +19,9 @@ from . import check_replayable
 class ReplayResult:
     recorded: np.ndarray  # (D,) recorded returns
     replayed: np.ndarray  # (D,) returns of the replayed actions
-    goal_steps: np.ndarray  # (D,) steps at which the goal held in the replay
-    success: np.ndarray  # (D,) bool: the task's success criterion on the replay
+    goal_steps: np.ndarray  # (D,) steps at which the goal held in the replay, over the whole demo
+    success: np.ndarray  # (D,) bool: the task's success criterion on the whole replayed demo
+    horizon_success: np.ndarray  # (D,) bool: the criterion on its first horizon steps, what an env episode scores
 
     @property
     def ratios(self) -> np.ndarray:
@@ -86,5 +87,8 @@ def replay_demos(task: str, demos: list[dict], skip: int = 0, source: str = "the
     within = steps < lengths[:, None]
     replayed = (replay["reward"][..., 0].double().numpy() * (within & (steps >= skip))).sum(1)
     recorded = np.array([np.asarray(d["rewards"])[skip:].sum() for d in demos])
-    goal_steps = (replay["goal_achieved"][..., 0].numpy() & within).sum(1)
-    return ReplayResult(recorded, replayed, goal_steps, goal_steps > TASKS[task].success_steps)
+    goal = replay["goal_achieved"][..., 0].numpy() & within
+    spec = TASKS[task]
+    goal_steps, in_horizon = goal.sum(1), goal[:, :spec.horizon].sum(1)
+    return ReplayResult(recorded, replayed, goal_steps, goal_steps > spec.success_steps,
+                        in_horizon > spec.success_steps)
