@@ -525,10 +525,12 @@ def test_generate_cli_writes_a_file_load_demos_reads(tmp_path, caplog):
         with pytest.raises(ValueError, match=expected):
             generate_file(GenerateConfig(task=task, policy="/nowhere.pt", out=str(tmp_path / "y.hdf5")), tmp_path)
     for key, value, expected in (("threads", -1, ">= 0 (0: all cores)"), ("torch_threads", 0, ">= 1"),
-                                 ("max_attempts", -1, ">= 0 (0: 20 x episodes)"), ("episodes", 0, "an integer >= 1"),
+                                 ("max_attempts", -1, "0 (20 x episodes) or >= episodes (25)"),
+                                 ("max_attempts", 24, "0 (20 x episodes) or >= episodes (25)"),
+                                 ("episodes", 0, "an integer >= 1"),
                                  ("noise", -0.1, "a finite number >= 0"), ("noise", float("nan"), "a finite number >= 0")):
         bad = GenerateConfig(task=TaskConfig("hammer"), policy="/nowhere.pt", **{key: value})
-        with pytest.raises(ValueError, match=re.escape(f"{key} must be {expected}, got {value}")):
+        with pytest.raises(ValueError, match=re.escape(f"{key} must be {expected}") + f".*got {re.escape(str(value))}$"):
             generate_file(bad, tmp_path / "unused")  # refused before the policy file is looked for
     with pytest.raises(ValueError, match="policy .* takes observations of size 46, the task gives 39"):
         generate_file(GenerateConfig(task=TaskConfig("door"), policy=str(expert("hammer")), out=str(tmp_path / "x.hdf5")),

@@ -81,6 +81,9 @@ def generate(task: str, policy_net, episodes: int = 25, noise: float = 0.1, seed
     task_cls = TASKS[check_task(task)]
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if max_attempts and not (isinstance(max_attempts, (int, np.integer)) and max_attempts >= episodes):
+        raise ValueError(f"max_attempts must be 0 (20 x episodes) or >= episodes ({episodes}): fewer episodes "
+                         f"cannot give {episodes} successes, got {max_attempts!r}")
     if not np.isfinite(noise) or noise < 0:
         raise ValueError(f"noise must be a finite number >= 0, got {noise!r}")
     if noise_units not in NOISE_UNITS:
@@ -166,8 +169,7 @@ def check_output_file(out: Path) -> None:
 def generate_file(config: GenerateConfig, run_dir: Path) -> tuple[Path, GenerateResult]:
     """dexrl-demos generate: the config checked, the demos generated and written (to config.out, or
     run_dir/<task>-expert-v0.hdf5) with what made them in the file's metadata."""
-    refuse_bad_values([*thread_checks(config), seed_check(config.seed),
-                       (config.max_attempts >= 0, "max_attempts", ">= 0 (0: 20 x episodes)", config.max_attempts)])
+    refuse_bad_values([*thread_checks(config), seed_check(config.seed)])  # generate() checks the rest
     task = config.task
     task.check()
     why = "demos are made at one fixed scaling, which a replay sets again (the files record no per-episode scale)"
