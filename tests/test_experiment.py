@@ -632,6 +632,21 @@ def test_a_run_whose_config_file_is_unreadable_is_refused_by_name_on_resume(tmp_
     assert "its .hydra/config.yaml is this command's" in str(refused.value)
 
 
+@needs_shared
+def test_the_summary_names_the_versions_that_did_the_work_not_a_resume_that_did_none(tmp_path, monkeypatch):
+    """Cut off between its last checkpoint and its summary, then resumed after an upgrade: the summary it
+    writes without training names the versions that trained it; a resume that trains names the new ones."""
+    import dexrl.experiment.experiment as experiment_module
+
+    run, args = tmp_path / "run", ["algo=npg", "algo.bc_epochs=0", "checkpoint_every=1", *TINY]
+    trained = Experiment(composed(*args, "iterations=1"), run).run()["versions"]
+    (run / "summary.json").unlink()  # as a crash after the final checkpoint leaves it
+    upgraded = {**trained, "mujoco": "99.0.0"}
+    monkeypatch.setattr(experiment_module, "package_versions", lambda: dict(upgraded))
+    assert Experiment(composed(*args, "iterations=1", "resume=true"), run).run()["versions"] == trained
+    assert Experiment(composed(*args, "iterations=2", "resume=true"), run).run()["versions"] == upgraded
+
+
 def test_a_finished_run_whose_checkpoints_were_deleted_is_kept(tmp_path):
     """Checkpoints removed to save space: running it again, or on to more iterations, would start afresh and
     wipe its metrics; refused instead, and the same command with resume=true still returns its summary."""

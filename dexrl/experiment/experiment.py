@@ -143,7 +143,8 @@ def claim_run_folder(run_dir: Path) -> IO:
 
 
 def package_versions() -> dict[str, str]:
-    """The versions that ran the run's last iteration: another mujoco release simulates the tasks differently."""
+    """The versions installed here; a run records those that did its latest work (summary.json's versions):
+    another mujoco release simulates the tasks differently."""
     return {name: importlib.metadata.version(name) for name in NUMERIC_PACKAGES}
 
 
@@ -232,6 +233,7 @@ class Experiment:
         self.iteration, self.env_steps, self.wall_time, self.history = 0, 0, 0.0, []
         self._learning_time = 0.0  # of the current iteration, spent learning (not sampling)
         self.started = False  # BC pretraining done
+        self.versions: Optional[dict] = None  # the packages' that did the run's latest work (package_versions)
         self._released = False  # logs, sampler and folder lock let go of (_release)
         wandb_id = None
         if resume_from is not None:
@@ -314,7 +316,7 @@ class Experiment:
             "agent": self.agent.state_dict(), "torch_rng": torch.get_rng_state(),
             "env_rng": self.env.rng_state(), "eval_env_rng": self.eval_env.rng_state(),
             "wandb_id": self.log.wandb_id, "update_threads": self.update_threads,
-            "demos_sha256": self.demos_sha256,
+            "demos_sha256": self.demos_sha256, "versions": self.versions,
         }
 
     def _refuse_other_demos(self, given: str, trained_on: str) -> None:
@@ -334,6 +336,7 @@ class Experiment:
             self._refuse_other_demos(self.demos_sha256, trained_on)
         self.iteration, self.env_steps, self.wall_time = state["iteration"], state["env_steps"], state["wall_time"]
         self.history, self.started = state["history"], state["started"]
+        self.versions = state.get("versions")  # None: a checkpoint from before 2026-12-22
         try:
             self.agent.load_state_dict(state["agent"])
         except (KeyError, RuntimeError, TypeError, ValueError) as e:  # another algorithm's, or another task's sizes
@@ -418,7 +421,9 @@ class Experiment:
         """The loop; at the end of every iteration, if a signal asked the run to stop, a checkpoint
         and then the signal's own action (stop.py)."""
         cfg = self.cfg
+        here = package_versions()
         if not self.started:
+            self.versions = here
             start = time.perf_counter()
             metrics = self.agent.pretrain(self._pretrain_rollouts)
             metrics.update(self._evaluate())
@@ -430,6 +435,7 @@ class Experiment:
         bar = tqdm(total=iterations, initial=self.iteration, disable=not cfg.progress, desc=cfg.task.name,
                    dynamic_ncols=True)
         while self.iteration < iterations:
+            self.versions = here
             start, self._learning_time = time.perf_counter(), 0.0
             batch = self._sample()
             sample_time = time.perf_counter() - start - self._learning_time
@@ -463,7 +469,8 @@ class Experiment:
                 "eval/success_rate"),
             "final_success_rate": last_eval, "env_steps": self.env_steps, "wall_time_s": self.wall_time,
             "trajectories_per_iter": self.cfg.trajectories_per_iter, "horizon": TASKS[self.cfg.task.name].horizon,
-            "demos_sha256": self.demos_sha256, "versions": package_versions(),
+            # a resume that ran nothing (cut off after its last checkpoint) keeps the versions that did the work
+            "demos_sha256": self.demos_sha256, "versions": self.versions or package_versions(),
         }
         write_atomically(self.run_dir / POLICY_FILE, lambda f: torch.save(self.agent.policy_record(), f))
         write_text_atomically(self.run_dir / SUMMARY_FILE, json.dumps(summary, indent=1))
