@@ -627,7 +627,13 @@ def test_dexrl_eval_folders_show_their_result_and_name_their_damaged_files(tmp_p
     wrong = tmp_path / "eval" / "wrong"  # a success rate that is no fraction: not shown as if it were one
     wrong.mkdir()
     (wrong / "episodes.json").write_text(json.dumps({**result, "success_rate": "x"}))
+    earlier = tmp_path / "out" / "success_rate_vs_iterations.png"  # an earlier report's curves, of runs
+    earlier.parent.mkdir()
+    earlier.write_bytes(b"an earlier report's figure")
+    notes = tmp_path / "out" / "notes.png"
+    notes.write_bytes(b"a user's")
     report = write_report([tmp_path], tmp_path / "out")
+    assert not earlier.exists() and notes.exists()  # no runs here: no curves, and none passing for this report's
     shown = {e.path: e for e in report.evaluations}
     assert shown[good].result == {k: v for k, v in result.items() if k != "per_episode"} and not shown[good].warnings
     (warning,) = shown[damaged].warnings

@@ -37,9 +37,11 @@ def write_report(dirs: list[Path], out: Path) -> Report:
     figures = {}
     for metric, label in METRICS.items():
         for x, x_label in (("iterations", "iterations"), ("env_steps", "env steps")):
-            path = learning_curves(runs, metric, x, out / f"{metric}_vs_{x}.png")
-            if path is not None:
-                figures[f"{label} against {x_label}"] = path
+            file = out / f"{metric}_vs_{x}.png"
+            if learning_curves(runs, metric, x, file) is not None:
+                figures[f"{label} against {x_label}"] = file
+            else:  # no curve to draw: an earlier report's figure in out would pass for this report's
+                file.unlink(missing_ok=True)
     html = page(dirs, rows, runs, evaluations, skipped, figures, [TABLE_MD, TABLE_CSV])
     (out / HTML).write_text(html)
     files = [out / TABLE_MD, out / TABLE_CSV, *figures.values(), out / HTML]
