@@ -100,13 +100,13 @@ def _grid_axes(cfg: EvalConfig) -> tuple[list[float], list[float]]:
 
 def run_grid(cfg: EvalConfig, out_dir: Path, policy: EvalPolicy | None = None) -> list[dict]:
     """Success on every grid.mass x grid.size scaling; writes robustness.csv and robustness.png."""
-    actor = _seeded(cfg, policy).actor
+    actor, file = _seeded(cfg, policy)
     masses, sizes = _grid_axes(cfg)
     cells = robustness_grid(cfg.task.name, actor, masses, sizes, cfg.episodes, seed=cfg.seed, reward=cfg.reward.type,
                             threads=cfg.threads, num_envs=cfg.num_envs, stochastic=cfg.stochastic)
     actions = "sampled actions" if cfg.stochastic else "mean action"
-    evaluated = {"task": cfg.task.name, "policy": cfg.policy, "reward": cfg.reward.type, "seed": cfg.seed,
-                 "actions": actions}
+    evaluated = {"task": cfg.task.name, "policy": cfg.policy, "policy_file": str(file), "reward": cfg.reward.type,
+                 "seed": cfg.seed, "actions": actions}
     write_grid(cells, out_dir, evaluated=evaluated,
                title=f"{cfg.task.name}: {Path(cfg.policy).name}\n{actions}, seed {cfg.seed}, "
                      f"{cfg.episodes} episodes per cell")

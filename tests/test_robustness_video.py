@@ -5,6 +5,7 @@ import os
 import re
 import subprocess
 import sys
+from dataclasses import replace
 
 import imageio.v3 as iio
 import numpy as np
@@ -73,8 +74,8 @@ def test_robustness_grid_writes_csv_and_heatmap(relocate_eval):
         rows = list(csv.DictReader(f))
     cells = {(float(r["mass_scale"]), float(r["size_scale"])): float(r["success_rate"]) for r in rows}
     # each row names what was scored, so the CSV still says it once copied out of its run folder
-    assert {(r["task"], r["policy"], r["reward"], r["seed"], r["actions"]) for r in rows} == {
-        ("relocate", str(expert("relocate")), "shaped", "0", "mean action")}
+    assert {(r["task"], r["policy"], r["policy_file"], r["reward"], r["seed"], r["actions"]) for r in rows} == {
+        ("relocate", str(expert("relocate")), str(expert("relocate")), "shaped", "0", "mean action")}
     # the expert holds a ten times heavier ball, but cannot grasp one of half the size
     assert cells == {(1.0, 0.5): 0.0, (1.0, 1.0): 1.0, (10.0, 0.5): 0.0, (10.0, 1.0): 1.0}
     lines = p.stdout.strip().splitlines()
@@ -124,6 +125,11 @@ def test_an_evaluated_run_folder_names_the_file_it_read_even_if_a_newer_one_come
     os.utime(run / "checkpoints" / "iter_000007.pt", ns=(newer, newer))  # the run resumed and checkpointed meanwhile
     assert run_eval(config, tmp_path / "eval", loaded)["policy_file"] == str(run / "policy.pt")
     assert run_eval(config, tmp_path / "eval2")["policy_file"] == str(run / "checkpoints" / "iter_000007.pt")
+    grid = replace(config, grid=replace(config.grid, mass=[1.0]))
+    run_grid(grid, tmp_path / "grid", loaded)
+    with open(tmp_path / "grid" / "robustness.csv", newline="") as f:
+        (row,) = csv.DictReader(f)
+    assert (row["policy"], row["policy_file"]) == (str(run), str(run / "policy.pt"))  # as given, as read
 
 
 def test_a_stochastic_grid_draws_the_same_noise_in_every_cell():

@@ -11,7 +11,7 @@ from .figures import heatmap
 GRID_CSV = "robustness.csv"
 GRID_PNG = "robustness.png"
 COLUMNS = ("mass_scale", "size_scale", "success_rate", "mean_return", "episodes")
-EVALUATED = ("task", "policy", "reward", "seed", "actions")  # the same in every row: what was scored
+EVALUATED = ("task", "policy", "policy_file", "reward", "seed", "actions")  # the same in every row: what was scored
 
 
 def write_grid(cells: list[dict], out_dir: Path, title: str, evaluated: dict) -> tuple[Path, Path]:
