@@ -597,6 +597,8 @@ def test_a_run_whose_demo_file_was_made_again_is_refused_on_resume_and_goes_on_w
     save_demos(moved, demos[:4], "door")  # made again where the finished run's config points
     with pytest.raises(RunRefused, match="are not those the run trained on"):  # a sweep must not count it done
         Experiment(composed(*args, "iterations=3", "resume=true", f"demos.path={moved}"), run)
+    moved.unlink()  # removed since the run ended: it is still done
+    assert Experiment(composed(*args, "iterations=3", "resume=true", f"demos.path={moved}"), run).run() == again
     save_demos(moved, demos[:5], "door")
     other = save_demos(tmp_path / "other.hdf5", demos[:4], "door")
     with pytest.raises(RunRefused, match="are not those the run trained on"):  # finished, but not on these

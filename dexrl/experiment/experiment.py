@@ -293,7 +293,11 @@ class Experiment:
             return None
         trained_on = summary.get("demos_sha256")  # None: no demos, or a summary from before 2026-12-22
         if trained_on is not None:  # a file made again under the run's path: a sweep must not count the run as done
-            self._refuse_other_demos(demos_fingerprint(self._load_demos()), trained_on)
+            try:
+                given = demos_fingerprint(self._load_demos())
+            except FileNotFoundError:  # removed since the run ended: nothing to mistake for its demos
+                return summary
+            self._refuse_other_demos(given, trained_on)
         return summary
 
     def _load_demos(self) -> Optional[list[dict]]:
