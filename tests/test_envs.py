@@ -116,17 +116,19 @@ def test_goal_flags_and_bonuses_match_gymnasium_v1_along_an_experts_episode(task
 
 
 def test_sparse_reward_is_goal_indicator_and_success_counts_goal_steps():
-    env = make_env("door", num_envs=1, reward="sparse", seed=0)
+    env = make_env("door", num_envs=3, reward="sparse", seed=0)
     env.reset()
-    # a recorded state with the door wide open: the goal holds at every step
-    qpos = np.zeros(env.batch.model.nq)
-    qpos[env.task.hinge] = 1.5
-    td = env.reset_to_state(qpos, np.zeros(env.batch.model.nv), door_body_pos=env.batch.model.body("frame").pos)
+    # recorded states with the door wide open (the goal holds at every step), closed, and just short of 1.35
+    model = env.batch.model
+    qpos = np.zeros((3, model.nq))
+    qpos[:, env.task.hinge] = [1.5, 0.0, 1.3]
+    td = env.reset_to_state(qpos, np.zeros((3, model.nv)), door_body_pos=np.tile(model.body("frame").pos, (3, 1)))
     for k in range(1, 28):
-        td = env.step(td.set("action", torch.zeros(1, 28)))["next"]
-        hinge = env._sim.qpos[0, env.task.hinge]
-        assert td["reward"].item() == float(hinge >= 1.35)
-        assert td["goal_steps"].item() == k and td["success"].item() == (k > 25)  # more than 25 goal steps
+        td = env.step(td.set("action", torch.zeros(3, 28)))["next"]
+        hinge = env._sim.qpos[:, env.task.hinge]
+        assert td["reward"][:, 0].tolist() == [float(h >= 1.35) for h in hinge] == [1.0, 0.0, 0.0]
+        assert td["goal_steps"][:, 0].tolist() == [k, 0, 0]
+        assert td["success"][:, 0].tolist() == [k > 25, False, False]  # more than 25 goal steps
 
 
 def test_success_thresholds_are_the_specs():
@@ -538,6 +540,11 @@ def test_door_size_is_refused_but_its_mass_scales():
     env = make_env("door", num_envs=2, seed=0, mass_scale=2.0, threads=1)
     env.reset()
     assert np.all(env.mass_scales == 2.0)
+    model = env.batch.model
+    panel = model.jnt_bodyid[model.joint("door_hinge").id]  # the body that swings on the hinge
+    heavier = env._fields["body_mass"] != model.body_mass  # each simulation's masses against the model's
+    assert [np.flatnonzero(row).tolist() for row in heavier] == [[panel], [panel]]  # the panel's only
+    np.testing.assert_allclose(env._fields["body_mass"][:, panel], 2 * model.body_mass[panel])
 
 
 def test_scales_must_be_a_number_or_a_pair_of_numbers():

@@ -516,6 +516,7 @@ def test_a_full_disk_is_an_os_error_that_names_the_file_and_leaves_the_old_one(t
     assert str(failed.value) == f"cannot write {path}: Unable to create file"
 
 
+@needs_shared  # TINY's one BC epoch reads the door demos
 def test_the_metrics_are_on_disk_before_each_checkpoint(tmp_path, monkeypatch):
     """A power cut after checkpoint k must leave the CSV rows up to k, which its resume keeps as written."""
     import dexrl.experiment.experiment as experiment_module
@@ -547,7 +548,7 @@ def test_a_run_set_up_in_a_folder_removes_the_temporary_files_of_writes_a_crash_
         path.write_bytes(b"x")
     claim_run_folder(run).close()  # claimed, not set up yet: a refused resume leaves the files as they were
     assert all(p.exists() for p in cut_off + kept)
-    Experiment(composed("algo=npg", "algo.bc_epochs=0", "iterations=1", *TINY), run)  # set up: a run trains there
+    Experiment(composed("algo=npg", "iterations=1", *TINY, "algo.bc_epochs=0"), run)  # set up: a run trains there
     assert [p.exists() for p in cut_off + kept] == [False] * 3 + [True] * 3
 
 
@@ -634,13 +635,12 @@ def test_a_run_whose_config_file_is_unreadable_is_refused_by_name_on_resume(tmp_
     assert "its .hydra/config.yaml is this command's" in str(refused.value)
 
 
-@needs_shared
 def test_the_summary_names_the_versions_that_did_the_work_not_a_resume_that_did_none(tmp_path, monkeypatch):
     """Cut off between its last checkpoint and its summary, then resumed after an upgrade: the summary it
     writes without training names the versions that trained it; a resume that trains names the new ones."""
     import dexrl.experiment.experiment as experiment_module
 
-    run, args = tmp_path / "run", ["algo=npg", "algo.bc_epochs=0", "checkpoint_every=1", *TINY]
+    run, args = tmp_path / "run", ["algo=npg", "checkpoint_every=1", *TINY, "algo.bc_epochs=0"]
     trained = Experiment(composed(*args, "iterations=1"), run).run()["versions"]
     (run / "summary.json").unlink()  # as a crash after the final checkpoint leaves it
     upgraded = {**trained, "mujoco": "99.0.0"}
@@ -649,6 +649,7 @@ def test_the_summary_names_the_versions_that_did_the_work_not_a_resume_that_did_
     assert Experiment(composed(*args, "iterations=2", "resume=true"), run).run()["versions"] == upgraded
 
 
+@needs_shared  # TINY's one BC epoch reads the door demos
 def test_a_finished_run_whose_checkpoints_were_deleted_is_kept(tmp_path):
     """Checkpoints removed to save space: running it again, or on to more iterations, would start afresh and
     wipe its metrics; refused instead, and the same command with resume=true still returns its summary."""
@@ -664,6 +665,7 @@ def test_a_finished_run_whose_checkpoints_were_deleted_is_kept(tmp_path):
     assert Experiment(composed("algo=npg", *TINY, "iterations=1", "resume=true"), run).run() == summary
 
 
+@needs_shared  # TINY's one BC epoch reads the door demos
 def test_resume_in_a_folder_without_checkpoints_says_it_starts_again(tmp_path, caplog):
     """A run cut off before its first checkpoint: resume=true starts it again, and says so; in a new folder
     (a sweep's jobs run with resume=true) there is nothing to say."""
@@ -806,6 +808,7 @@ def test_exactly_90_percent_counts_as_reaching_90():
     assert first_iteration_reaching(rows[:1], "train/success_rate") is None
 
 
+@needs_shared  # TINY's one BC epoch reads the door demos
 @pytest.mark.parametrize("signum, code, what", [(signal.SIGINT, 130, "interrupted"),
                                                  (signal.SIGTERM, 143, "stopped by SIGTERM")])
 def test_ctrl_c_and_sigterm_say_which_checkpoint_is_kept_and_how_to_go_on(tmp_path, signum, code, what):
@@ -858,6 +861,7 @@ def test_the_printed_resume_command_names_any_run_folder_as_hydra_reads_it_back(
     assert override.value() == folder  # not a sweep over the ',' nor a parse error at the '('
 
 
+@needs_shared  # TINY's one BC epoch reads the door demos
 def test_a_run_extended_past_an_end_off_the_evaluation_schedule_goes_on_as_one_run(tmp_path):
     """Ended at 3 with eval.every=2, its last evaluation is off the schedule: extended to 4, the run samples,
     learns and evaluates at 4 as a run asked for 4 at once does, and keeps its evaluation at 3 beside."""
@@ -880,6 +884,7 @@ def test_a_run_extended_past_an_end_off_the_evaluation_schedule_goes_on_as_one_r
                                                                          if k != "wall_time_s"}
 
 
+@needs_shared  # TINY's one BC epoch reads the door demos
 def test_an_earlier_ends_evaluation_does_not_count_towards_the_extended_runs_n(tmp_path, monkeypatch):
     monkeypatch.setattr(Experiment, "_evaluate", lambda self: {"eval/success_rate": float(self.iteration == 3),
                                                                  "eval/return": 0.0})

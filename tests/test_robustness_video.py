@@ -54,6 +54,10 @@ def test_caption_shows_step_and_success_flag():
     yes, no = caption(dark, 7, 200, True), caption(dark, 7, 200, False)
     assert yes.shape == dark.shape and green(yes) > 20 and green(no) == 0
     assert yes[:10, :60].any() and not yes[60:].any()  # a corner only
+    first_line = slice(0, 15)  # 12-pixel text below a 3-pixel pad at this frame size; the flag's line below it
+    assert np.array_equal(yes[first_line], no[first_line])  # the step's line does not depend on the flag
+    assert not np.array_equal(caption(dark, 8, 200, True)[first_line], yes[first_line])  # but on the step
+    assert np.array_equal(caption(dark, 8, 200, True)[18:], yes[18:])  # and the flag's line not on the step
 
 
 @pytest.fixture(scope="module")
