@@ -36,12 +36,6 @@ def note_claimed(run_dir: Path) -> None:
     _claimed.add(Path(run_dir).resolve())
 
 
-def note_training(run_dir: Path) -> None:
-    """The run in run_dir is set up and trains: an earlier attempt's error.txt no longer says what it holds
-    (a resume refused while setting up leaves it, since the folder's run is then as it was)."""
-    (Path(run_dir) / FAILURE_FILE).unlink(missing_ok=True)
-
-
 def claimed_here(run_dir: Path) -> bool:
     """Whether a run of this process has claimed run_dir since forget_claims() (its errors since are that run's)."""
     return Path(run_dir).resolve() in _claimed

@@ -50,7 +50,7 @@ def friendly_errors(prog: str):
     a RunRefused, or any error before the job's run claims a folder that holds
     a run, leaves the folder as it was (no error.txt, or the earlier failure
     of the run in it), since that run is not this error's. (A run that sets up
-    in a folder, in a sweep or not, clears its error.txt: run_folder.note_training.)
+    in a folder, in a sweep or not, clears its error.txt: Experiment._take_over.)
     """
 
     def wrap(fn):

@@ -42,9 +42,8 @@ from ..envs import REWARDS, TASKS, make_env
 from ..config import (DemosConfig, ExperimentConfig, completed_algo, one_of, refuse_bad_values, saved_demos_name,
                       seed_check, thread_checks)
 from ..evaluation import eval_num_envs, evaluate
-from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, METRICS_DIR, POLICY_FILE, SUMMARY_FILE, RunRefused,
-                          checkpoint_iteration, latest_checkpoint, note_claimed,
-                          note_training)
+from ..run_folder import (CHECKPOINT_DIR, CONFIG_FILE, FAILURE_FILE, LOCK_FILE, METRICS_DIR, POLICY_FILE,
+                          SUMMARY_FILE, RunRefused, checkpoint_iteration, latest_checkpoint, note_claimed)
 from .._atomic import remove_cut_off_writes, write_atomically, write_text_atomically
 from .checkpoint import load_checkpoint, save_checkpoint, unusable_checkpoint_fix
 from .run_log import RunLog
@@ -207,7 +206,7 @@ class Experiment:
     def _take_over(self) -> None:
         """Set up, the run trains in its folder: the leftovers of an attempt that failed (its error.txt) or that
         a crash cut off mid-write (temporary files) go; a resume refused while setting up left them as they were."""
-        note_training(self.run_dir)
+        (self.run_dir / FAILURE_FILE).unlink(missing_ok=True)
         metrics = self.run_dir / METRICS_DIR
         remove_cut_off_writes([self.run_dir, self.checkpoint_dir, *(p for p in metrics.rglob("*") if p.is_dir())])
 
@@ -425,9 +424,10 @@ class Experiment:
         """The loop; at the end of every iteration, if a signal asked the run to stop, a checkpoint
         and then the signal's own action (stop.py)."""
         cfg = self.cfg
-        here = package_versions()
+        iterations = planned_iterations(cfg)
+        if not self.started or self.iteration < iterations:  # work to do here: these versions do it
+            self.versions = package_versions()
         if not self.started:
-            self.versions = here
             start = time.perf_counter()
             metrics = self.agent.pretrain(self._pretrain_rollouts)
             metrics.update(self._evaluate())
@@ -435,11 +435,9 @@ class Experiment:
             self.started = True
             self._record(metrics)
             stop.safe_point(self.checkpoint)
-        iterations = planned_iterations(cfg)
         bar = tqdm(total=iterations, initial=self.iteration, disable=not cfg.progress, desc=cfg.task.name,
                    dynamic_ncols=True)
         while self.iteration < iterations:
-            self.versions = here
             start, self._learning_time = time.perf_counter(), 0.0
             batch = self._sample()
             sample_time = time.perf_counter() - start - self._learning_time

@@ -22,7 +22,6 @@ from ..run_folder import METRICS_DIR, WANDB_DIR, scalar_lines
 from .._atomic import write_atomically
 
 
-
 class RunLog:
     """resumed_at: the iteration of the checkpoint a resume continues from (None: a fresh start)."""
 
